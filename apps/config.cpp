@@ -274,6 +274,8 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"tests.cutting.support_radius", "/tests/cutting/support_radius_m"},
             {"tests.cutting.max_time", "/tests/cutting/max_time_s"},
             {"tests.cutting.sample_every", "/tests/cutting/sample_every_s"},
+            {"tests.cutting.local_damping", "/tests/cutting/local_damping"},
+            {"tests.cutting.viscous_damping", "/tests/cutting/viscous_damping"},
             {"simulation.time_step", "/simulation/time_step_s"},
             {"simulation.time_step_fraction", "/simulation/time_step_fraction"},
             {"simulation.local_damping", "/simulation/local_damping"},
@@ -503,6 +505,8 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
             s.number("support_radius_m", p.support_radius);
             s.number("max_time_s", p.max_time);
             s.number("sample_every_s", p.sample_every);
+            s.number("local_damping", p.local_damping);
+            s.number("viscous_damping", p.viscous_damping);
             s.finish();
         }
         t.finish();
@@ -645,7 +649,9 @@ json to_json(const StudyConfig& c) {
                              {"support_span_m", cu.support_span},
                              {"support_radius_m", cu.support_radius},
                              {"max_time_s", cu.max_time},
-                             {"sample_every_s", cu.sample_every}};
+                             {"sample_every_s", cu.sample_every},
+                             {"local_damping", cu.local_damping},
+                             {"viscous_damping", cu.viscous_damping}};
     j["simulation"] = {{"time_step_s", o.time_step},
                        {"time_step_fraction", o.time_step_fraction},
                        {"local_damping", o.local_damping},

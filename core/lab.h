@@ -65,6 +65,12 @@ struct CuttingProtocol {
     double support_radius = 0.005;    ///< [m]
     double max_time = 0.03;           ///< simulated time limit after first contact window opens [s]
     double sample_every = 2e-5;       ///< knife force sampling interval [s]
+    /// Numerical damping during the cut. simulation.local_damping and simulation.viscous_damping are
+    /// quasi-static devices for the press tests and are NOT applied here: on an impact they would
+    /// take energy from the specimen that the pendulum then counts as cutting work. The physical
+    /// dissipation (bond damping_ratio, contact restitution, friction) acts in every test.
+    double local_damping = 0;         ///< Cundall local damping of the specimen during the cut [-], in [0, 1)
+    double viscous_damping = 0;       ///< mass-proportional viscous damping during the cut [1/s], >= 0
 };
 void validate(const BendingProtocol& p, double diameter);
 void validate(const CompressionProtocol& p);

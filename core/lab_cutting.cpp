@@ -24,6 +24,9 @@ TestRun run_cutting(const SpecimenSpec& spec, const MaterialSpec& mat, const Cut
     Simulation sim = detail::make_specimen_simulation(spec, mat, seed, opt, tr.run.specimen);
     const Vec3 g(0, 0, -9.81);
     sim.options.gravity = g;
+    // the quasi-static damping of the press tests is not applied to this impact (see CuttingProtocol)
+    sim.options.local_damping = p.local_damping;
+    sim.options.viscous_damping = p.viscous_damping;
     const double D = spec.diameter, R = tr.run.specimen.sphere_radius;
     double ymax = -INFINITY;
     for (std::size_t k = 0; k < sim.state.size(); ++k) ymax = std::max(ymax, sim.state.x[k].y() + R);
