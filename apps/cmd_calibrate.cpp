@@ -16,6 +16,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
@@ -241,16 +242,30 @@ int cmd_convergence(const CalibrateArgs& a) {
     if (a.threads > 0) omp_set_num_threads(a.threads);
     const StudyConfig cfg = load_config(a.config);
     const LabSetup lab = lab_setup(cfg);
+    MaterialSpec mat = cfg.material;
+    if (a.cov) mat.strength.cov_compressive = mat.strength.cov_tensile = mat.strength.cov_shear = *a.cov;
+    const std::vector<std::uint64_t> seeds = a.seeds.empty() ? cfg.calibration.objective.seeds : a.seeds;
+    auto wants = [&](const char* t) { return a.tests.empty() || std::find(a.tests.begin(), a.tests.end(), t) != a.tests.end(); };
     if (!a.out.empty()) fs::create_directories(a.out);  // fail before the runs, not after them
-    if (!a.quiet) std::fprintf(stderr, "convergence: each test at its speed and at half of it (cutting: half the time step)...\n");
-    const auto rows = speed_convergence(lab, cfg.material, cfg.seed);
+    if (!a.quiet)
+        std::fprintf(stderr, "convergence: each test at its speed and at half of it (cutting: half the time step), %zu seed(s), CoV %g...\n",
+                     seeds.size(), mat.strength.cov_tensile);
+    const auto rows = speed_convergence(lab, mat, seeds, wants("bending"), wants("compression"), wants("cutting"));
     const std::string md = convergence_markdown(rows);
     if (!a.out.empty()) {
-        json j = json::array();
+        json j;
+        j["command"] = a.command;
+        j["config"] = to_json(cfg);
+        j["cov"] = {mat.strength.cov_compressive, mat.strength.cov_tensile, mat.strength.cov_shear};
+        j["seeds"] = seeds;
+        j["rows"] = json::array();
         for (const ConvergenceRow& r : rows)
-            j.push_back({{"test", r.test}, {"setting", r.parameter}, {"halved", r.parameter_half}, {"change", r.change},
-                         {"peak_or_work", r.peak}, {"peak_or_work_halved", r.peak_half}, {"kinetic_ratio", r.kinetic_ratio},
-                         {"kinetic_ratio_halved", r.kinetic_ratio_half}, {"seconds", r.seconds}, {"seconds_halved", r.seconds_half}});
+            j["rows"].push_back({{"test", r.test}, {"setting", r.parameter}, {"halved", r.parameter_half}, {"seeds", r.seeds},
+                                 {"change_single", r.change_single}, {"change_mean", r.change_mean},
+                                 {"change_prepeak", r.change_prepeak}, {"change_peak", r.change_peak}, {"scatter", r.scatter},
+                                 {"peak_or_work", r.peak}, {"peak_or_work_halved", r.peak_half},
+                                 {"kinetic_ratio", r.kinetic_ratio}, {"kinetic_ratio_halved", r.kinetic_ratio_half},
+                                 {"seconds", r.seconds}, {"seconds_halved", r.seconds_half}});
         write_file_atomically(fs::path(a.out) / "convergence.json", [&](std::ostream& os) { os << j.dump(2) << '\n'; });
         write_file_atomically(fs::path(a.out) / "convergence.md", [&](std::ostream& os) { os << md; });
     }

@@ -21,6 +21,8 @@ struct CalibrateArgs {
     int threads = 0;           ///< OpenMP threads (0 = default)
     std::optional<double> cov; ///< calibrate: the CoV; study: run only this CoV
     std::string command;       ///< the command line, recorded in results
+    std::vector<std::uint64_t> seeds;  ///< convergence: seeds (empty = the calibration seeds of the config)
+    std::vector<std::string> tests;    ///< convergence: which tests (empty = all three)
 };
 
 struct EnsembleArgs {

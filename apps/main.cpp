@@ -7,7 +7,7 @@
 //   stalk make-reference [--out DIR] [--quiet]
 //   stalk calibrate --cov X --out DIR [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
 //   stalk study --out DIR [--cov X] [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
-//   stalk convergence [--out DIR] [--config FILE] [--threads N]
+//   stalk convergence [--out DIR] [--config FILE] [--threads N] [--cov X] [--seeds 1 2 3] [--test T ...]
 //   stalk report --in DIR [--quiet]
 //   [mpirun -np K] stalk ensemble --out DIR [--from results.json] [--members N] [--base-seed S] [--cov X] [--config FILE]
 //
@@ -302,6 +302,11 @@ int main(int argc, char** argv) {
     CLI::App* conv = cli.add_subcommand("convergence", "is the loading quasi-static? each test at its speed and at half of it");
     add_cal(conv, conv_a, false);
     conv->get_option("--out")->required(false);
+    double conv_cov = 0;
+    CLI::Option* conv_cov_opt =
+        conv->add_option("--cov", conv_cov, "CoV of all three bond strengths (default: the config's)")->check(CLI::Range(0.0, 1.0));
+    conv->add_option("--seeds", conv_a.seeds, "seeds (default: the config's /calibration/seeds)");
+    conv->add_option("--test", conv_a.tests, "only these tests")->check(CLI::IsMember({"bending", "compression", "cutting"}));
 
     try {
         cli.parse(argc, argv);
@@ -339,6 +344,7 @@ int main(int argc, char** argv) {
         }
         if (*conv) {
             conv_a.command = command;
+            if (*conv_cov_opt) conv_a.cov = conv_cov;
             return app::cmd_convergence(conv_a);
         }
     } catch (const Interrupted&) {

@@ -1,12 +1,26 @@
-// Convergence study of the loading protocols: is the configured loading speed slow enough to be
-// quasi-static? Each curve test is run at its speed and at half of it (same seed); the change is the
-// RMS difference of the two curves on the slower run's sample grid, relative to the peak force. The
-// cutting test is a dynamic test at a physical knife speed: there the time step is halved instead
-// and the change of the cutting work is reported.
+// Convergence study of the loading protocols: is the configured loading slow enough (and damped
+// enough) to be quasi-static? Each press test (bending, compression) is run at its speed and at half
+// of it; the cutting test is a dynamic pendulum impact at a physical knife speed, so there the time
+// step is halved instead. Every run uses the same seeds at both settings (common random numbers).
+//
+// Two measures of the change are reported, because brittle bond failure makes a single curve after
+// its peak chaotic: which of several nearly equally loaded bonds breaks first decides the rest of the
+// curve, and any perturbation (a different speed, time step, even round-off) can flip that choice.
+//   single   the RMS difference of one seed's two curves over the whole curve (loading and
+//            unloading) on the slower run's samples, relative to the slower run's peak force
+//            (the study's original measure; at CoV 0 every seed is the same specimen).
+//   mean     the same RMS difference between the seed-mean curves (the curves the calibration fits
+//            and the ensemble reports), relative to the slower mean curve's peak.
+//   prepeak  the RMS difference of the seed-mean curves over the loading branch up to the slower
+//            mean curve's peak (where the response is not chaotic), relative to that peak.
+//   peak     relative change of the mean peak force (cutting: of the mean cutting work).
+//   scatter  the seed-to-seed scatter of single curves about their mean (RMS, relative to the peak;
+//            cutting: sd/mean of the work): the size of a difference that chaos alone produces.
 #pragma once
 
 #include "calib/calibration.h"
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -16,15 +30,21 @@ struct ConvergenceRow {
     std::string test;
     double parameter = 0;        ///< speed [m/s] (bending, compression) or time-step fraction (cutting)
     double parameter_half = 0;   ///< the halved value
-    double change = 0;           ///< relative RMS change of the curve (curve tests) or |dW|/W (cutting) [-]
-    double peak = 0, peak_half = 0;        ///< peak force [N] (curve tests) or cutting work [J]
-    double kinetic_ratio = 0, kinetic_ratio_half = 0;  ///< max kinetic/elastic ratio over loading
-    double seconds = 0, seconds_half = 0;  ///< wall time of each run [s]
+    std::size_t seeds = 0;       ///< number of seeds
+    double change_single = 0;    ///< first seed, whole curve (cutting: |dW|/W of the first seed) [-]
+    double change_mean = 0;      ///< seed-mean curves, whole curve (cutting: |dW_mean|/W_mean) [-]
+    double change_prepeak = 0;   ///< seed-mean curves, loading branch up to the peak (cutting: = change_mean) [-]
+    double change_peak = 0;      ///< mean peak force (cutting: mean work) [-]
+    double scatter = 0;          ///< seed scatter of single curves (cutting: sd/mean of the work), slower run [-]
+    double peak = 0, peak_half = 0;                    ///< mean peak force [N] (press tests) or mean cutting work [J]
+    double kinetic_ratio = 0, kinetic_ratio_half = 0;  ///< largest max kinetic/elastic ratio over the seeds
+    double seconds = 0, seconds_half = 0;              ///< mean wall time of one run [s]
 };
 
-/// Run the study at the lab's settings with `mat` and `seed`.
-std::vector<ConvergenceRow> speed_convergence(const LabSetup& lab, const MaterialSpec& mat, std::uint64_t seed,
-                                              bool bending = true, bool compression = true, bool cutting = true);
+/// Run the study at the lab's settings with `mat` (its strength CoVs) and `seeds`.
+std::vector<ConvergenceRow> speed_convergence(const LabSetup& lab, const MaterialSpec& mat,
+                                              const std::vector<std::uint64_t>& seeds, bool bending = true,
+                                              bool compression = true, bool cutting = true);
 
 std::string convergence_markdown(const std::vector<ConvergenceRow>& rows);
 
