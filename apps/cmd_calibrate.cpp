@@ -262,9 +262,10 @@ int cmd_convergence(const CalibrateArgs& a) {
         for (const ConvergenceRow& r : rows)
             j["rows"].push_back({{"test", r.test}, {"setting", r.parameter}, {"halved", r.parameter_half}, {"seeds", r.seeds},
                                  {"change_single", r.change_single}, {"change_mean", r.change_mean},
-                                 {"change_prepeak", r.change_prepeak}, {"change_peak", r.change_peak}, {"scatter", r.scatter},
+                                 {"change_prepeak", r.change_prepeak}, {"change_peak", r.change_peak}, {"scatter", r.scatter}, {"se", r.se},
                                  {"peak_or_work", r.peak}, {"peak_or_work_halved", r.peak_half},
                                  {"kinetic_ratio", r.kinetic_ratio}, {"kinetic_ratio_halved", r.kinetic_ratio_half},
+                                 {"kinetic_ratio_to_peak", r.kinetic_prepeak}, {"kinetic_ratio_to_peak_halved", r.kinetic_prepeak_half},
                                  {"seconds", r.seconds}, {"seconds_halved", r.seconds_half}});
         write_file_atomically(fs::path(a.out) / "convergence.json", [&](std::ostream& os) { os << j.dump(2) << '\n'; });
         write_file_atomically(fs::path(a.out) / "convergence.md", [&](std::ostream& os) { os << md; });

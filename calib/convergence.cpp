@@ -22,10 +22,23 @@ double mean_of(const std::vector<TestRun>& runs, double TestRun::*field) {
     return runs.empty() ? 0.0 : s / static_cast<double>(runs.size());
 }
 
+/// Largest kinetic/elastic ratio over the loading samples up to the peak force (force > 5 % of it).
+double kinetic_before_peak(const TestRun& r) {
+    double k = 0;
+    for (const CurveSample& c : r.curve) {
+        if (c.branch != 0) break;
+        if (c.force > 0.05 * r.peak_force) k = std::max(k, c.kinetic_ratio);
+        if (c.x >= r.peak_x) break;
+    }
+    return k;
+}
+
 void fill_common(ConvergenceRow& r, const std::vector<TestRun>& a, const std::vector<TestRun>& b) {
     r.seeds = a.size();
     for (const TestRun& x : a) r.kinetic_ratio = std::max(r.kinetic_ratio, x.max_kinetic_ratio);
     for (const TestRun& x : b) r.kinetic_ratio_half = std::max(r.kinetic_ratio_half, x.max_kinetic_ratio);
+    for (const TestRun& x : a) r.kinetic_prepeak = std::max(r.kinetic_prepeak, kinetic_before_peak(x));
+    for (const TestRun& x : b) r.kinetic_prepeak_half = std::max(r.kinetic_prepeak_half, kinetic_before_peak(x));
     r.seconds = mean_of(a, &TestRun::wall_seconds);
     r.seconds_half = mean_of(b, &TestRun::wall_seconds);
 }
@@ -63,6 +76,24 @@ ConvergenceRow compare_curves_of(const std::string& test, double par, double par
             for (std::size_t k = 0; k < f.size(); ++k) s2 += (f[k] - mb[k]) * (f[k] - mb[k]);
         }
         r.scatter = mb.empty() ? 0.0 : std::sqrt(s2 / static_cast<double>(mb.size() * cb.size())) / peak;
+        const std::size_t n = ca.size();
+        if (n > 1) {
+            std::vector<std::vector<double>> d;  // per seed: fast - slow on the grid
+            for (std::size_t s = 0; s < n; ++s) {
+                const std::vector<double> fa = resample(ca[s], slow0), fb = resample(cb[s], slow0);
+                std::vector<double> ds(fa.size());
+                for (std::size_t k = 0; k < fa.size(); ++k) ds[k] = fa[k] - fb[k];
+                d.push_back(ds);
+            }
+            double v = 0;
+            for (std::size_t k = 0; k < mb.size(); ++k) {
+                const double dm = ma[k] - mb[k];
+                double q = 0;
+                for (std::size_t s = 0; s < n; ++s) q += (d[s][k] - dm) * (d[s][k] - dm);
+                v += q / static_cast<double>(n - 1) / static_cast<double>(n);
+            }
+            r.se = mb.empty() ? 0.0 : std::sqrt(v / static_cast<double>(mb.size())) / peak;
+        }
     }
     return r;
 }
@@ -104,6 +135,8 @@ std::vector<ConvergenceRow> speed_convergence(const LabSetup& lab, const Materia
         r.parameter = lab.run.simulation.time_step_fraction;
         r.parameter_half = fine.run.simulation.time_step_fraction;
         fill_common(r, a.cutting, b.cutting);
+        r.kinetic_prepeak = r.kinetic_ratio;
+        r.kinetic_prepeak_half = r.kinetic_ratio_half;
         r.peak = mean_of(a.cutting, &TestRun::cutting_work);
         r.peak_half = mean_of(b.cutting, &TestRun::cutting_work);
         const double w0 = a.cutting.front().cutting_work, w0h = b.cutting.front().cutting_work;
@@ -114,6 +147,15 @@ std::vector<ConvergenceRow> speed_convergence(const LabSetup& lab, const Materia
         for (const TestRun& x : b.cutting) s2 += (x.cutting_work - r.peak_half) * (x.cutting_work - r.peak_half);
         const std::size_t n = b.cutting.size();
         r.scatter = n > 1 && r.peak_half != 0 ? std::sqrt(s2 / static_cast<double>(n - 1)) / std::abs(r.peak_half) : 0.0;
+        if (n > 1 && r.peak_half != 0) {
+            const double dm = r.peak - r.peak_half;
+            double q = 0;
+            for (std::size_t s = 0; s < n; ++s) {
+                const double ds = a.cutting[s].cutting_work - b.cutting[s].cutting_work;
+                q += (ds - dm) * (ds - dm);
+            }
+            r.se = std::sqrt(q / static_cast<double>(n - 1) / static_cast<double>(n)) / std::abs(r.peak_half);
+        }
         rows.push_back(r);
     }
     return rows;
@@ -129,15 +171,15 @@ std::string convergence_markdown(const std::vector<ConvergenceRow>& rows) {
         return s.str();
     };
     os.precision(4);
-    os << "| test | setting | halved | seeds | change: single seed | seed mean | pre-peak | peak/work | seed scatter "
-          "| peak [N] / work [J] | halved | max KE ratio | halved | wall [s] | halved |\n";
-    os << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    os << "| test | setting | halved | seeds | change: single seed | seed mean | ± se | pre-peak | peak/work | seed scatter "
+          "| peak [N] / work [J] | halved | max KE ratio: to peak | halved | whole loading | halved | wall [s] | halved |\n";
+    os << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const ConvergenceRow& r : rows) {
         const std::string unit = r.test == "cutting" ? " (dt fraction)" : " m/s";
         os << "| " << r.test << " | " << r.parameter << unit << " | " << r.parameter_half << " | " << r.seeds << " | "
-           << pct(r.change_single) << " | " << pct(r.change_mean) << " | " << pct(r.change_prepeak) << " | "
+           << pct(r.change_single) << " | " << pct(r.change_mean) << " | " << pct(r.se) << " | " << pct(r.change_prepeak) << " | "
            << pct(r.change_peak) << " | " << pct(r.scatter) << " | " << r.peak << " | " << r.peak_half << " | "
-           << r.kinetic_ratio << " | " << r.kinetic_ratio_half << " | " << r.seconds << " | " << r.seconds_half << " |\n";
+           << r.kinetic_prepeak << " | " << r.kinetic_prepeak_half << " | " << r.kinetic_ratio << " | " << r.kinetic_ratio_half << " | " << r.seconds << " | " << r.seconds_half << " |\n";
     }
     return os.str();
 }

@@ -16,6 +16,10 @@
 //   peak     relative change of the mean peak force (cutting: of the mean cutting work).
 //   scatter  the seed-to-seed scatter of single curves about their mean (RMS, relative to the peak;
 //            cutting: sd/mean of the work): the size of a difference that chaos alone produces.
+//   se       standard error of the seed-mean change: the per-seed differences (same seed at both
+//            settings) have a sample sd s(x) at each abscissa; se = RMS over x of s(x)/sqrt(n),
+//            relative to the peak (cutting: of the work). A mean change well below 2 se is not
+//            resolved by the seeds used; 0 with one seed.
 #pragma once
 
 #include "calib/calibration.h"
@@ -36,8 +40,12 @@ struct ConvergenceRow {
     double change_prepeak = 0;   ///< seed-mean curves, loading branch up to the peak (cutting: = change_mean) [-]
     double change_peak = 0;      ///< mean peak force (cutting: mean work) [-]
     double scatter = 0;          ///< seed scatter of single curves (cutting: sd/mean of the work), slower run [-]
+    double se = 0;               ///< standard error of change_mean from the paired per-seed differences [-]
     double peak = 0, peak_half = 0;                    ///< mean peak force [N] (press tests) or mean cutting work [J]
     double kinetic_ratio = 0, kinetic_ratio_half = 0;  ///< largest max kinetic/elastic ratio over the seeds
+    /// the same over the loading samples up to each run's peak force (before the brittle failure;
+    /// cutting: = kinetic_ratio)
+    double kinetic_prepeak = 0, kinetic_prepeak_half = 0;
     double seconds = 0, seconds_half = 0;              ///< mean wall time of one run [s]
 };
 
