@@ -40,7 +40,7 @@ struct BendingProtocol {
     double span = 0.100;            ///< support distance [m] (physics.md §7 plans with 100 mm)
     double support_radius = 0.005;  ///< [m]
     double anvil_radius = 0.005;    ///< [m]
-    double speed = 0.5;             ///< anvil speed [m/s] (quasi-static: see the convergence study in the README)
+    double speed = 0.25;            ///< anvil speed [m/s]; quasi-static with simulation.local_damping 0.7 (README: convergence)
     double end_displacement = 0.020;///< anvil travel before unloading [m]
     bool unload = true;             ///< move the anvil back until it leaves the specimen
     double sample_every = 1e-4;     ///< curve sample spacing in anvil travel [m]
@@ -48,7 +48,7 @@ struct BendingProtocol {
 
 struct CompressionProtocol {
     double end_deflection = 0.75;   ///< plate travel as a fraction of the diameter [-] (seed: up to 75 %)
-    double speed = 0.5;             ///< plate speed [m/s]
+    double speed = 0.5;             ///< plate speed [m/s]; quasi-static with simulation.local_damping 0.7 (README: convergence)
     bool unload = true;             ///< move the plate back until it leaves the specimen
     double sample_every = 0.005;    ///< curve sample spacing in deflection [fraction of D]
 };
@@ -78,7 +78,10 @@ void validate(const CuttingProtocol& p, double diameter);
 
 /// Options of a run that do not change the physics of the test.
 struct RunOptions {
-    SimulationOptions simulation;       ///< time step fraction, damping, blow-up check (particle_material is set from MaterialSpec)
+    /// time step fraction, damping, blow-up check (particle_material is set from MaterialSpec).
+    /// Defaults: time_step_fraction 0.3, local_damping 0.7 (Cundall's quasi-static value, used by the
+    /// press tests only; the cutting test has its own damping fields, 0 by default).
+    SimulationOptions simulation;
     std::filesystem::path vtk_dir;      ///< write a VTK series here when not empty
     std::size_t vtk_frames = 50;        ///< number of VTK frames over the run
     std::function<void(double fraction, const std::string& status)> progress;  ///< optional

@@ -33,7 +33,12 @@ void validate(const MaterialSpec& m) {
 
 RunOptions::RunOptions() {
     simulation.time_step_fraction = 0.3;
-    simulation.local_damping = 0.0;
+    // Cundall local damping, the usual quasi-static DEM choice (0.7 is the value of Cundall's and
+    // PFC's quasi-static practice): it removes the elastic ringing that a constant-speed anvil
+    // excites, so the press tests are quasi-static at 0.25-0.5 m/s (README: convergence study). It
+    // acts on the net force of a particle, so a particle in equilibrium or in free flight is not
+    // damped. Not applied to the cutting impact (CuttingProtocol::local_damping).
+    simulation.local_damping = 0.7;
 }
 
 void validate(const BendingProtocol& p, double diameter) {
