@@ -244,7 +244,10 @@ int cmd_convergence(const CalibrateArgs& a) {
     const LabSetup lab = lab_setup(cfg);
     MaterialSpec mat = cfg.material;
     if (a.cov) mat.strength.cov_compressive = mat.strength.cov_tensile = mat.strength.cov_shear = *a.cov;
-    const std::vector<std::uint64_t> seeds = a.seeds.empty() ? cfg.calibration.objective.seeds : a.seeds;
+    // default seeds: the calibration's; at CoV 0 every seed is the same specimen, so one is enough
+    const bool deterministic = mat.strength.cov_compressive == 0 && mat.strength.cov_tensile == 0 && mat.strength.cov_shear == 0;
+    const std::vector<std::uint64_t> seeds =
+        !a.seeds.empty() ? a.seeds : deterministic ? std::vector<std::uint64_t>{cfg.seed} : cfg.calibration.objective.seeds;
     auto wants = [&](const char* t) { return a.tests.empty() || std::find(a.tests.begin(), a.tests.end(), t) != a.tests.end(); };
     if (!a.out.empty()) fs::create_directories(a.out);  // fail before the runs, not after them
     if (!a.quiet)
