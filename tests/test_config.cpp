@@ -80,7 +80,7 @@ StudyConfig all_changed() {
     c.material.strength.clip_fraction = 0.05;
     c.material.particle = ContactMaterial{2e9, 0.25, 0.6, 0.4, 0.02};
     c.material.tool = ContactMaterial{200e9, 0.29, 0.7, 0.2, 0.03};
-    c.bending = BendingProtocol{0.09, 0.006, 0.007, 0.25, 0.015, false, 2e-4};
+    c.bending = BendingProtocol{0.09, 0.006, 0.007, 0.3, 0.015, false, 2e-4};
     c.compression = CompressionProtocol{0.5, 0.3, false, 0.01};
     c.cutting.pendulum_mass = 4;
     c.cutting.arm_length = 0.45;
@@ -93,6 +93,8 @@ StudyConfig all_changed() {
     c.cutting.support_radius = 0.004;
     c.cutting.max_time = 0.02;
     c.cutting.sample_every = 1e-5;
+    c.cutting.local_damping = 0.2;
+    c.cutting.viscous_damping = 3.0;
     c.run.simulation.time_step = 1e-7;
     c.run.simulation.time_step_fraction = 0.2;
     c.run.simulation.local_damping = 0.05;
