@@ -11,8 +11,12 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 option(STALK_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 if(STALK_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
-  add_link_options(-fsanitize=address,undefined)
+  # float-cast-overflow (a double out of range or NaN converted to an integer: UB) is not part of
+  # -fsanitize=undefined in GCC. Every finding is fatal (-fno-sanitize-recover=all): a test that
+  # triggers one fails. The test environment is set in tests/CMakeLists.txt.
+  add_compile_options(-fsanitize=address,undefined,float-cast-overflow -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined,float-cast-overflow)
 endif()
 add_compile_options(-Wall -Wextra -Wpedantic)
 
