@@ -34,7 +34,13 @@ if(TARGET test_mpi_ensemble AND TARGET stalk_mpi_ensemble_check)
   add_dependencies(test_mpi_ensemble stalk_mpi_ensemble_check)
   target_compile_definitions(test_mpi_ensemble PRIVATE STALK_MPI_CHECK_EXE="$<TARGET_FILE:stalk_mpi_ensemble_check>")
   if(STALK_SANITIZE)
-    set_tests_properties(test_mpi_ensemble PROPERTIES PROCESSORS 2 TIMEOUT ${STALK_TEST_TIMEOUT})
+    # Open MPI leaks by design (MPI_Init/MPI_Finalize allocations never freed, many of them in MCA
+    # components that are dlclose'd before LeakSanitizer runs, so their stacks read "<unknown module>"
+    # and a suppression file cannot match them): the MPI ranks would fail at exit. Leak detection is
+    # therefore off for this one test only; the code it drives (run_ensemble, the HDF5 store) is
+    # leak-checked by test_ensemble and test_h5_store. Every other ASan/UBSan check stays on.
+    set_tests_properties(test_mpi_ensemble PROPERTIES PROCESSORS 2 TIMEOUT ${STALK_TEST_TIMEOUT}
+      ENVIRONMENT "OMP_NUM_THREADS=1;ASAN_OPTIONS=detect_leaks=0:check_initialization_order=1:strict_init_order=1;UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1")
   else()
     set_tests_properties(test_mpi_ensemble PROPERTIES PROCESSORS 2 TIMEOUT 300)
   endif()
