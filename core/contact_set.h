@@ -9,6 +9,7 @@
 #include "core/neighbour_list.h"
 #include "core/tool.h"
 
+#include <exception>
 #include <memory>
 #include <vector>
 
@@ -23,20 +24,40 @@ struct ContactStats {
     std::size_t tool_active = 0; ///< particle-tool contacts with overlap > 0
 };
 
+/// Particles per chunk of the per-step particle loops (Simulation::step): the unit of work and of the
+/// partial sums, fixed whatever the number of threads.
+constexpr std::size_t kParticleChunk = 32;
+/// Listed pairs per chunk of the pair loop (same role).
+constexpr std::size_t kPairChunk = 64;
+
+/// The contact part of a step, in phases that one persistent OpenMP region runs (Simulation::step):
+///   prepare()          serial: sizes the scratch, decides whether the neighbour list is stale;
+///   team_pairs()       every thread of the team: parallel neighbour-list check, rebuild by thread 0,
+///                      every listed pair evaluated into per-pair storage (barriers inside);
+///   chunk_loads()      per particle chunk: the pair loads gathered in a fixed order, then the tool
+///                      contacts of the chunk's particles, added to s.f / s.t; partial sums per chunk;
+///   finish()           serial: partial sums added in chunk order (tool force, torque, work; stats).
+/// Every sum runs over fixed chunks in a fixed order, so results do not depend on the thread count.
 class ContactSet {
    public:
     /// skin [m] of the Verlet list (> 0).
     void setup(const ParticleState& s, const ContactMaterial& particle_material, double skin);
-    /// Force the neighbour list to be rebuilt at the next apply (after bonds broke).
+    /// Force the neighbour list to be rebuilt at the next step (after bonds broke).
     void invalidate() { force_rebuild_ = true; }
 
-    /// Particle-particle contacts: adds forces and torques to s.f / s.t.
-    ContactStats apply_particles(ParticleState& s, const BondSet& bonds, double dt);
-    /// Particle-tool contacts: adds forces to particles, sets tool.force/torque, accumulates tool work.
-    ContactStats apply_tools(ParticleState& s, std::vector<Tool>& tools, double t, double dt);
+    /// Serial, before the team phases. particles: particle-particle contacts on.
+    void prepare(const ParticleState& s, std::vector<Tool>& tools, bool particles);
+    /// Called by every thread tid of a team of nt threads (nt = 1: a lone thread, no barriers), between
+    /// prepare() and chunk_loads(); ends with a barrier. Returns false on every thread when the
+    /// neighbour-list rebuild threw (finish() rethrows it).
+    bool team_pairs(const ParticleState& s, const BondSet& bonds, double dt, int tid, int nt);
+    /// Loads on particles [c kParticleChunk, ...) of chunk c: adds to s.f / s.t, sets the rolling torques.
+    void chunk_loads(ParticleState& s, std::vector<Tool>& tools, std::size_t c, double t, double dt);
+    /// Serial, after every chunk: sets tool.force / torque, adds tool work; returns the stats.
+    ContactStats finish(std::vector<Tool>& tools, double dt);
 
     std::size_t neighbour_builds() const { return list_ ? list_->builds() : 0; }
-    void clear_rolling(std::size_t n) { rolling_.assign(n, Vec3::Zero()); }
+    /// Rolling torques on the particles from the last step (zero without contacts).
     const std::vector<Vec3>& rolling_torques() const { return rolling_; }
     std::size_t pair_count() const { return list_ ? list_->pairs().size() : 0; }
 
@@ -45,6 +66,12 @@ class ContactSet {
     ContactMaterial material_;
     std::unique_ptr<NeighbourList> list_;
     bool force_rebuild_ = true;
+    // per step (set by prepare)
+    bool particles_ = false;  // particle-particle contacts this step
+    bool stale_ = false;      // the list must be rebuilt whatever the particles did
+    std::size_t n_ = 0, n_chunks_ = 0;
+    std::vector<std::uint8_t> moved_;  // per particle chunk: some particle moved beyond skin/2
+    std::exception_ptr rebuild_error_;
     std::vector<ContactPair> pair_params_;
     std::vector<Vec3> springs_;
     struct PairResult {
@@ -53,15 +80,15 @@ class ContactSet {
         std::uint8_t active;
     };
     std::vector<PairResult> results_;
+    struct alignas(64) Partial {  // sums of one chunk (one cache line at least: no false sharing)
+        Vec3 force = Vec3::Zero(), torque = Vec3::Zero();  // on the tool
+        double power = 0, energy = 0, damping = 0, friction = 0;
+        std::size_t active = 0;
+    };
+    std::vector<Partial> pair_partials_;  // per pair chunk
+    std::vector<Partial> tool_partials_;  // per (tool, particle chunk): tool * n_chunks_ + chunk
     std::vector<Vec3> rolling_;
     std::vector<std::uint32_t> adj_offset_, adj_entry_;  // CSR over pairs: 2*pair + side
-    // tool scratch (per particle)
-    struct ToolResult {
-        Vec3 f, torque_on_tool, roll;
-        double power_on_particle, energy, damping, friction;
-        std::uint8_t active;
-    };
-    std::vector<ToolResult> tool_results_;
     std::vector<std::vector<ContactPair>> tool_pairs_;
 };
 

@@ -42,6 +42,16 @@ public:
     /// True before the first build, when the particle count changed, or when some particle moved more
     /// than skin/2 since the last build. (Radius changes are not detected: rebuild explicitly.)
     bool needs_rebuild(const ParticleState& state) const;
+    /// needs_rebuild() in pieces, for a parallel check: it is true exactly when stale() is true or
+    /// moved(state, p0, p1) is true for some range of a partition of [0, size).
+    bool stale(const ParticleState& state) const { return builds_ == 0 || state.size() != x_at_build_.size(); }
+    /// Whether some particle in [p0, p1) moved more than skin/2 since the last build (requires !stale()).
+    bool moved(const ParticleState& state, std::size_t p0, std::size_t p1) const {
+        const double limit2 = 0.25 * skin_ * skin_;
+        for (std::size_t i = p0; i < p1; ++i)
+            if ((state.x[i] - x_at_build_[i]).squaredNorm() > limit2) return true;
+        return false;
+    }
 
     /// Listed pairs, i < j, sorted lexicographically (deterministic order).
     const std::vector<ParticlePair>& pairs() const { return pairs_; }

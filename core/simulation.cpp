@@ -123,12 +123,7 @@ void Simulation::initialize() {
         t.initial_com = t.pendulum.centre_of_mass;
         t.omega = t.is_pendulum ? t.pendulum.omega0 : 0.0;
     }
-    const std::size_t n = state.size();
-    scratch_kin_.assign(n, 0);
-    scratch_ext_.assign(n, 0);
-    scratch_damp_.assign(n, 0);
-    scratch_visc_.assign(n, 0);
-    scratch_con_.assign(n, 0);
+    forces_zero_ = false;
     has_bond_damping_ = false;
     for (const BondSection& s : bonds.section) has_bond_damping_ = has_bond_damping_ || s.c_axial > 0 || s.c_rot > 0;
     initialized_ = true;
@@ -136,41 +131,63 @@ void Simulation::initialize() {
 
 void Simulation::step() {
     if (!initialized_) throw std::logic_error("Simulation::step() called before initialize()");
-    const std::ptrdiff_t n = static_cast<std::ptrdiff_t>(state.size());
-#pragma omp parallel for schedule(static)
-    for (std::ptrdiff_t p = 0; p < n; ++p) {
-        state.f[p].setZero();
-        state.t[p].setZero();
+    const std::size_t n = state.size();
+    if (!forces_zero_ || state.f.size() != n) {  // the first step (later steps find them zeroed)
+        for (std::size_t p = 0; p < n; ++p) {
+            state.f[p].setZero();
+            state.t[p].setZero();
+        }
     }
-    if (bonds.apply(state, time_) > 0) {
+    forces_zero_ = false;
+    if (bonds.apply(state, time_) > 0) {  // a parallel region of its own (bond_set.cpp)
         contacts_.invalidate();
         energy_.broken_bonds += bonds.last_broken_energy();
     }
     if (has_bond_damping_) energy_.bond_damping += bonds.damping_power() * dt_;
-    contacts_.clear_rolling(state.size());
-    ContactStats cs;
-    if (options.contacts) cs = contacts_.apply_particles(state, bonds, dt_);
-    if (!tools.empty()) {
-        const ContactStats ts = contacts_.apply_tools(state, tools, time_, dt_);
-        cs.elastic_energy += ts.elastic_energy;
-        cs.damping_power += ts.damping_power;
-        cs.friction_power += ts.friction_power;
-        cs.tool_active = ts.tool_active;
+    const bool any_contacts = options.contacts || !tools.empty();
+    if (any_contacts) contacts_.prepare(state, tools, options.contacts);
+    const std::size_t n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
+    integrate_sums_.resize(kSums * n_chunks);
+    // everything else in one parallel region: contacts, gather, tools, integration, zeroing
+#ifdef _OPENMP
+    if (omp_get_max_threads() > 1 && !omp_in_parallel()) {
+#pragma omp parallel
+        step_team(omp_get_thread_num(), omp_get_num_threads());
+    } else
+#endif
+    {
+        // one thread: no parallel region (entering one costs more than a microsecond even for a team of one)
+        step_team(0, 1);
     }
+    ContactStats cs;
+    if (any_contacts) cs = contacts_.finish(tools, dt_);  // rethrows a failed neighbour-list rebuild
     contact_stats_ = cs;
     energy_.contact_damping += cs.damping_power * dt_;
     energy_.friction += cs.friction_power * dt_;
-    // rolling resistance dissipates -tau . omega at mid-step (omega before and after the update)
-    const std::vector<Vec3>& roll = contacts_.rolling_torques();
-    const bool rolling = (options.contacts || !tools.empty()) && roll.size() == state.size();
-    double roll_power = 0;
-    if (rolling)
-        for (std::size_t p = 0; p < state.size(); ++p) roll_power -= roll[p].dot(state.w[p]);
-    integrate();
-    if (rolling) {
-        for (std::size_t p = 0; p < state.size(); ++p) roll_power -= roll[p].dot(state.w[p]);
-        energy_.rolling_friction += 0.5 * roll_power * dt_;
+    // partial sums in chunk order: identical whatever the thread count
+    const double* sums = integrate_sums_.data();
+    double kin = 0, ext = 0, damp = 0, visc = 0, con = 0, roll_power = 0;
+    for (std::size_t c = 0; c < n_chunks; ++c) {
+        const double* q = sums + kSums * c;
+        kin += q[0];
+        ext += q[1];
+        damp += q[2];
+        visc += q[3];
+        con += q[4];
     }
+    const double dt = dt_;
+    energy_.kinetic = kin;
+    energy_.work_external += ext * dt;
+    energy_.local_damping += damp * dt;
+    energy_.viscous_damping += visc * dt;
+    energy_.work_constraints += con * dt;
+    if (any_contacts) {
+        // rolling resistance dissipates -tau . omega at mid-step (omega before and after the update)
+        for (std::size_t c = 0; c < n_chunks; ++c) roll_power -= sums[kSums * c + 5];
+        for (std::size_t c = 0; c < n_chunks; ++c) roll_power -= sums[kSums * c + 6];
+        energy_.rolling_friction += 0.5 * roll_power * dt;
+    }
+    forces_zero_ = true;
     double tool_work = 0;
     for (Tool& t : tools) {
         t.advance(time_, dt_, options.gravity);
@@ -180,6 +197,37 @@ void Simulation::step() {
     time_ += dt_;
     ++steps_;
     check_blow_up(steps_ % static_cast<std::size_t>(options.check_interval) == 0);
+}
+
+void Simulation::step_team(int tid, int nt) {
+    const bool any_contacts = options.contacts || !tools.empty();
+    if (any_contacts && !contacts_.team_pairs(state, bonds, dt_, tid, nt)) return;  // finish() rethrows
+    const std::size_t n = state.size();
+    const std::size_t n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
+    // contiguous ranges of chunks per thread (the ranges depend on nt, what a chunk computes does not)
+    const std::size_t c0 = n_chunks * static_cast<std::size_t>(tid) / static_cast<std::size_t>(nt);
+    const std::size_t c1 = n_chunks * static_cast<std::size_t>(tid + 1) / static_cast<std::size_t>(nt);
+    const Vec3* roll = any_contacts ? contacts_.rolling_torques().data() : nullptr;
+    for (std::size_t c = c0; c < c1; ++c) {
+        const std::size_t p0 = c * kParticleChunk, p1 = std::min(n, p0 + kParticleChunk);
+        double* sums = integrate_sums_.data() + kSums * c;
+        if (any_contacts) {
+            contacts_.chunk_loads(state, tools, c, time_, dt_);
+            double pre = 0;
+            for (std::size_t p = p0; p < p1; ++p) pre += roll[p].dot(state.w[p]);
+            sums[5] = pre;
+        }
+        integrate_chunk(c, sums);
+        if (any_contacts) {
+            double post = 0;
+            for (std::size_t p = p0; p < p1; ++p) post += roll[p].dot(state.w[p]);
+            sums[6] = post;
+        }
+        for (std::size_t p = p0; p < p1; ++p) {  // for the next step, while the chunk is in cache
+            state.f[p].setZero();
+            state.t[p].setZero();
+        }
+    }
 }
 
 template <bool Dof, bool Ext, bool Damp>
@@ -303,7 +351,7 @@ void Simulation::integrate_range(std::size_t p0, std::size_t p1, double* sums) {
     sums[4] = con;
 }
 
-void Simulation::integrate() {
+void Simulation::integrate_chunk(std::size_t c, double* sums) {
     static_assert(sizeof(Vec3) == 3 * sizeof(double) && sizeof(Quat) == 4 * sizeof(double));
     const std::size_t n = state.size();
     const bool any_damp = options.local_damping > 0 || options.viscous_damping > 0;
@@ -313,61 +361,31 @@ void Simulation::integrate() {
         &Simulation::integrate_range<false, true, false>,  &Simulation::integrate_range<false, true, true>,
         &Simulation::integrate_range<true, false, false>,  &Simulation::integrate_range<true, false, true>,
         &Simulation::integrate_range<true, true, false>,   &Simulation::integrate_range<true, true, true>};
-    // Fixed chunks of particles, each integrated by the leanest loop that covers the terms its
-    // particles use (prescribed DOF, external loads: scanned every step, so later changes to the state
-    // are honoured; damping options), and summed in chunk order: identical whatever the thread count.
-    constexpr std::size_t kChunk = 256;
-    const std::size_t n_chunks = (n + kChunk - 1) / kChunk;
-    integrate_sums_.assign(5 * n_chunks, 0.0);
-    double* sums = integrate_sums_.data();
-    ParticleStepArgs pa;
-    pa.dt = dt_;
-    for (int k = 0; k < 3; ++k) pa.gravity[k] = options.gravity[k];
-    auto chunk = [&](std::size_t c, ParticleStepArgs& a) {
-        const std::size_t p0 = c * kChunk, p1 = std::min(n, p0 + kChunk), m = p1 - p0;
-        const bool dof = any_nonzero(state.dof.data() + p0, m);
-        const bool ext = any_nonzero(state.f_external[p0].data(), 3 * m) || any_nonzero(state.t_external[p0].data(), 3 * m);
-        const int variant = (dof ? 4 : 0) + (ext ? 2 : 0) + (any_damp ? 1 : 0);
-        if (variant == 0) {  // free particles only: vectorised kernel
-            a.n = m;
-            a.mass = state.mass.data() + p0;
-            a.inertia = state.inertia.data() + p0;
-            a.f = state.f[p0].data();
-            a.t = state.t[p0].data();
-            a.x = state.x[p0].data();
-            a.v = state.v[p0].data();
-            a.w = state.w[p0].data();
-            a.q = state.q[p0].coeffs().data();
-            sums[5 * c] = leapfrog_free_particles(a);
-        } else {
-            (this->*kRanges[variant])(p0, p1, sums + 5 * c);
-        }
-    };
-#ifdef _OPENMP
-    if (omp_get_max_threads() > 1 && n_chunks > 1 && !omp_in_parallel()) {
-        const std::ptrdiff_t nc = static_cast<std::ptrdiff_t>(n_chunks);
-#pragma omp parallel for schedule(static) firstprivate(pa)
-        for (std::ptrdiff_t c = 0; c < nc; ++c) chunk(static_cast<std::size_t>(c), pa);
-    } else
-#endif
-    {
-        // one thread: no parallel region (entering one costs more than a microsecond even for a team of one)
-        for (std::size_t c = 0; c < n_chunks; ++c) chunk(c, pa);
+    // Each chunk is integrated by the leanest loop that covers the terms its particles use (prescribed
+    // DOF, external loads: scanned every step, so later changes to the state are honoured; damping
+    // options); which loop runs depends on the chunk only, never on the thread count.
+    const std::size_t p0 = c * kParticleChunk, p1 = std::min(n, p0 + kParticleChunk), m = p1 - p0;
+    const bool dof = any_nonzero(state.dof.data() + p0, m);
+    const bool ext = any_nonzero(state.f_external[p0].data(), 3 * m) || any_nonzero(state.t_external[p0].data(), 3 * m);
+    const int variant = (dof ? 4 : 0) + (ext ? 2 : 0) + (any_damp ? 1 : 0);
+    if (variant == 0) {  // free particles only: vectorised kernel
+        ParticleStepArgs a;
+        a.dt = dt_;
+        for (int k = 0; k < 3; ++k) a.gravity[k] = options.gravity[k];
+        a.n = m;
+        a.mass = state.mass.data() + p0;
+        a.inertia = state.inertia.data() + p0;
+        a.f = state.f[p0].data();
+        a.t = state.t[p0].data();
+        a.x = state.x[p0].data();
+        a.v = state.v[p0].data();
+        a.w = state.w[p0].data();
+        a.q = state.q[p0].coeffs().data();
+        sums[0] = leapfrog_free_particles(a);
+        sums[1] = sums[2] = sums[3] = sums[4] = 0;
+    } else {
+        (this->*kRanges[variant])(p0, p1, sums);
     }
-    double kin = 0, ext = 0, damp = 0, visc = 0, con = 0;
-    for (std::size_t c = 0; c < n_chunks; ++c) {
-        kin += sums[5 * c];
-        ext += sums[5 * c + 1];
-        damp += sums[5 * c + 2];
-        visc += sums[5 * c + 3];
-        con += sums[5 * c + 4];
-    }
-    const double dt = dt_;
-    energy_.kinetic = kin;
-    energy_.work_external += ext * dt;
-    energy_.local_damping += damp * dt;
-    energy_.viscous_damping += visc * dt;
-    energy_.work_constraints += con * dt;
 }
 
 const EnergyAccount& Simulation::update_energy() {

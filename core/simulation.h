@@ -54,6 +54,8 @@ class Simulation {
     void initialize();
     TimeStepEstimate estimate_time_step() const;
 
+    /// One time step. Forces and torques are accumulated in state.f / state.t, which are the step's
+    /// scratch: step() leaves them zero for the next step (they are not the last step's loads).
     void step();
     /// Step until time >= t_end; `observer` (may be empty) is called every `every` steps and at the end.
     void run_until(double t_end, const std::function<void(const Simulation&)>& observer = {}, std::size_t every = 0);
@@ -69,8 +71,16 @@ class Simulation {
     std::size_t neighbour_builds() const { return contacts_.neighbour_builds(); }
 
    private:
-    void integrate();
-    /// Leapfrog update of particles [p0, p1); adds kinetic energy and the powers of the terms in use
+    /// Partial sums per particle chunk: kinetic energy, powers of external loads, local damping,
+    /// viscous damping, constraints; rolling-torque power before and after the update.
+    static constexpr std::size_t kSums = 7;
+    /// The part of a step after the bonds, run by thread tid of a team of nt (nt = 1: a lone thread):
+    /// contacts, then per particle chunk the gathered loads, the leapfrog update and the zeroing of
+    /// f / t for the next step. Fixed chunks, partial sums per chunk: independent of nt.
+    void step_team(int tid, int nt);
+    /// Leapfrog update of the particles of chunk c (kParticleChunk each), partial sums to sums[0..4].
+    void integrate_chunk(std::size_t c, double* sums);
+    /// Leapfrog update of particles [p0, p1); writes kinetic energy and the powers of the terms in use
     /// (external, local damping, viscous damping, constraints) to sums[0..4]. The optional terms are
     /// compile-time switches so the common case (none of them) runs a lean loop.
     template <bool Dof, bool Ext, bool Damp>
@@ -83,10 +93,10 @@ class Simulation {
     std::size_t steps_ = 0;
     std::size_t initially_broken_ = 0;
     bool initialized_ = false;
-    std::vector<double> scratch_kin_, scratch_ext_, scratch_damp_, scratch_visc_, scratch_con_;
     std::vector<Vec3> x0_;  // positions at initialisation (gravity potential reference)
     bool has_bond_damping_ = false;
-    std::vector<double> integrate_sums_;  // per chunk of particles: kinetic, external, damping, viscous, constraint
+    std::vector<double> integrate_sums_;  // kSums per particle chunk
+    bool forces_zero_ = false;            // state.f / state.t were left zero by the last step
 };
 
 }  // namespace stalk

@@ -8,6 +8,7 @@
 #include <catch2/catch.hpp>
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -77,6 +78,7 @@ constexpr double kCrushTime = 2e-3;  // [s] plates close by 2 * 0.5 m/s * 2 ms =
 struct Trace {
     std::vector<Vec3> x, v, w;
     std::vector<Vec3> tool_forces;  // both plates, sampled during the run
+    std::vector<double> energies;   // every term of the energy account and the contact sums, sampled
     std::vector<BreakEvent> breaks;
     std::size_t active_contacts_max = 0;
     std::size_t initially_broken = 0;
@@ -106,6 +108,13 @@ Trace crush(const TubeSpec& spec, int threads) {
         kCrushTime,
         [&tr](const Simulation& s) {
             for (const Tool& t : s.tools) tr.tool_forces.push_back(t.force);
+            const EnergyAccount& e = s.energy();  // reductions over particles, pairs and tool contacts
+            const ContactStats& c = s.contact_stats();
+            for (double x : {e.kinetic, e.work_tools, e.work_external, e.work_constraints, e.local_damping,
+                             e.viscous_damping, e.bond_damping, e.contact_damping, e.friction, e.rolling_friction,
+                             e.broken_bonds, c.elastic_energy, c.damping_power, c.friction_power,
+                             static_cast<double>(c.active), static_cast<double>(c.tool_active)})
+                tr.energies.push_back(x);
             tr.active_contacts_max = std::max(tr.active_contacts_max, s.contact_stats().active);
         },
         50);
@@ -153,6 +162,18 @@ TEST_CASE("crushing a bonded tube is bitwise identical with 1 and 2 OpenMP threa
     CHECK(count_mismatches(one.tool_forces, two.tool_forces) == 0);
     CHECK(one.tool_forces.size() == two.tool_forces.size());
     CHECK(same_breaks(one.breaks, two.breaks));
+    // the parallel reductions (kinetic energy, powers, contact sums, tool forces) are bitwise equal too
+    REQUIRE(one.energies.size() == two.energies.size());
+    std::size_t energy_mismatches = 0;
+    for (std::size_t k = 0; k < one.energies.size(); ++k) energy_mismatches += one.energies[k] != two.energies[k];
+    CHECK(energy_mismatches == 0);
+    double tool_contacts_max = 0, rolling_dissipation = 0;  // the plate contacts and rolling terms are exercised
+    for (std::size_t k = 0; k + 16 <= one.energies.size(); k += 16) {
+        tool_contacts_max = std::max(tool_contacts_max, one.energies[k + 15]);
+        rolling_dissipation = one.energies[k + 9];
+    }
+    CHECK(tool_contacts_max > 0);
+    CHECK(rolling_dissipation > 0);
 }
 
 TEST_CASE("the same seed reproduces the run, another seed changes the break list", "[determinism][seed]") {
