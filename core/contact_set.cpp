@@ -1,6 +1,7 @@
 #include "core/contact_set.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <stdexcept>
 
@@ -12,7 +13,64 @@ void ContactSet::setup(const ParticleState& s, const ContactMaterial& particle_m
     list_ = std::make_unique<NeighbourList>(skin);
     force_rebuild_ = true;
     tool_pairs_.clear();
-    (void)s;
+    double r_min = INFINITY;
+    for (double r : s.radius) r_min = std::min(r_min, r);
+    tool_margin_ = std::isfinite(r_min) ? 0.5 * r_min : 0.0;
+    tool_geometry_.clear();
+}
+
+namespace {
+/// Lower bound of the distance from a sphere centre at x (radius r) to the positions where
+/// Tool::closest can report a contact (gap < r); <= 0 inside them. 1-Lipschitz in the tool's local
+/// coordinates of x, so it changes by at most the motion of x relative to the tool.
+double contact_zone_distance(const Tool& tool, const Vec3& x, double r) {
+    const Vec3 l = tool.rotation.transpose() * (x - tool.origin);
+    const ToolGeometry& g = tool.geometry;
+    switch (g.shape) {
+        case ToolShape::Plane: {
+            double e = std::abs(l.z()) - r;
+            if (g.half_length > 0) e = std::max(e, std::abs(l.x()) - g.half_length);
+            if (g.half_width > 0) e = std::max(e, std::abs(l.y()) - g.half_width);
+            return e;
+        }
+        case ToolShape::Cylinder:
+            return (l - Vec3(std::clamp(l.x(), -g.half_length, g.half_length), 0, 0)).norm() - g.radius - r;
+        case ToolShape::Blade:
+            return (l - Vec3(std::clamp(l.x(), -g.half_length, g.half_length), std::clamp(l.y(), 0.0, g.height), 0))
+                       .norm() -
+                   0.5 * g.thickness - r;
+    }
+    return -INFINITY;  // unknown shape: always a candidate
+}
+
+bool same_geometry(const ToolGeometry& a, const ToolGeometry& b) {
+    return a.shape == b.shape && a.radius == b.radius && a.half_length == b.half_length &&
+           a.half_width == b.half_width && a.height == b.height && a.thickness == b.thickness;
+}
+}  // namespace
+
+void ContactSet::build_tool_lists(const ParticleState& s, const std::vector<Tool>& tools, std::size_t c) {
+    const std::size_t p0 = c * kParticleChunk, p1 = std::min(n_, p0 + kParticleChunk);
+    Vec3 centre = Vec3::Zero();
+    for (std::size_t p = p0; p < p1; ++p) {
+        x_tool_build_[p] = s.x[p];
+        centre += s.x[p];
+    }
+    centre /= static_cast<double>(p1 - p0);
+    double r2 = 0;
+    for (std::size_t p = p0; p < p1; ++p) r2 = std::max(r2, (s.x[p] - centre).squaredNorm());
+    chunk_centre_[c] = centre;
+    chunk_radius_[c] = std::sqrt(r2);
+    for (std::size_t k = 0; k < tools.size(); ++k) {
+        ToolChunk& tc = tool_chunks_[k * n_chunks_ + c];
+        tc.rotation = tools[k].rotation;
+        tc.origin = tools[k].origin;
+        tc.near.clear();
+        for (std::size_t p = p0; p < p1; ++p)
+            if (!(contact_zone_distance(tools[k], s.x[p], s.radius[p]) >= tool_margin_))  // NaN: a candidate
+                tc.near.push_back(static_cast<std::uint32_t>(p));
+    }
+    chunk_listed_[c] = 1;
 }
 
 void ContactSet::rebuild(const ParticleState& s, const BondSet& bonds) {
@@ -70,12 +128,26 @@ void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool 
                 tool_pairs_[k][p] = make_contact_pair(material_, tools[k].material, s.radius[p], inf, s.mass[p], inf);
         }
     }
+    bool relist = tool_geometry_.size() != tools.size() || chunk_listed_.size() != n_chunks_ ||
+                  x_tool_build_.size() != n_;
+    for (std::size_t k = 0; k < tools.size() && !relist; ++k)
+        relist = !same_geometry(tool_geometry_[k], tools[k].geometry);
     for (Tool& tool : tools)
         if (tool.springs.size() != n_) {
             tool.springs.assign(n_, Vec3::Zero());
             tool.touching.assign(n_, 0);
+            relist = true;
         }
     tool_partials_.resize(tools.size() * n_chunks_);
+    if (relist) {  // candidate lists from scratch: every particle is tested at its chunk's first build
+        tool_geometry_.clear();
+        for (const Tool& tool : tools) tool_geometry_.push_back(tool.geometry);
+        tool_chunks_.assign(tools.size() * n_chunks_, ToolChunk{});
+        chunk_listed_.assign(n_chunks_, 0);
+        x_tool_build_.assign(n_, Vec3::Zero());
+        chunk_centre_.assign(n_chunks_, Vec3::Zero());
+        chunk_radius_.assign(n_chunks_, 0.0);
+    }
 }
 
 bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double dt, int tid, int nt) {
@@ -169,11 +241,43 @@ void ContactSet::chunk_loads(ParticleState& s, std::vector<Tool>& tools, std::si
     } else {
         for (std::size_t p = p0; p < p1; ++p) rolling_[p].setZero();
     }
+    if (tools.empty()) return;
+    // Candidate lists: a particle not listed was farther than tool_margin_ from the tool's contact zone
+    // at the build; it cannot reach the zone while its motion relative to the tool (in the tool's
+    // local frame) stays below the margin. That motion is at most the particle's own displacement plus
+    // the displacement of the tool's frame over the chunk's region: |N(x0) - x0| <= ||R - I|| |x0 - c|
+    // + |N(c) - c| for the relative pose N since the build (R its rotation, c the chunk centre).
+    bool relist = !chunk_listed_[c];
+    if (!relist) {
+        double d2 = 0;
+        for (std::size_t p = p0; p < p1; ++p) d2 = std::max(d2, (s.x[p] - x_tool_build_[p]).squaredNorm());
+        const double moved = std::sqrt(d2);
+        const Vec3& centre = chunk_centre_[c];
+        for (std::size_t k = 0; k < tools.size() && !relist; ++k) {
+            const ToolChunk& tc = tool_chunks_[k * n_chunks_ + c];
+            const Eigen::Matrix3d R = tools[k].rotation * tc.rotation.transpose();  // build pose -> current
+            const Vec3 tr = tools[k].origin - R * tc.origin;
+            const Vec3 back = R.transpose() * (centre - tr);  // the inverse relative pose applied to c
+            const double frame = (R - Eigen::Matrix3d::Identity()).norm() * chunk_radius_[c] + (back - centre).norm();
+            relist = !(moved + frame < 0.9 * tool_margin_);  // 10 % slack for round-off; NaN: rebuild
+        }
+    }
+    if (relist) {
+        // particles dropped from a list are outside the contact zone: no contact, no history (what
+        // testing them every step would have left); listed ones are tested below
+        for (std::size_t k = 0; k < tools.size(); ++k)
+            for (std::size_t p = p0; p < p1; ++p)
+                if (contact_zone_distance(tools[k], s.x[p], s.radius[p]) > 0) {
+                    tools[k].springs[p].setZero();
+                    tools[k].touching[p] = 0;
+                }
+        build_tool_lists(s, tools, c);
+    }
     for (std::size_t k = 0; k < tools.size(); ++k) {
         Tool& tool = tools[k];  // written: springs[p], touching[p] of this chunk's particles only
         const Vec3 ref = tool.is_pendulum ? tool.pendulum.pivot : tool.origin;
         Partial sum;
-        for (std::size_t p = p0; p < p1; ++p) {
+        for (const std::uint32_t p : tool_chunks_[k * n_chunks_ + c].near) {
             Vec3 normal;
             double gap;
             if (!tool.closest(s.x[p], s.radius[p], normal, gap) || gap >= s.radius[p]) {

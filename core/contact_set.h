@@ -36,6 +36,10 @@ constexpr std::size_t kPairChunk = 64;
 ///                      every listed pair evaluated into per-pair storage (barriers inside);
 ///   chunk_loads()      per particle chunk: the pair loads gathered in a fixed order, then the tool
 ///                      contacts of the chunk's particles, added to s.f / s.t; partial sums per chunk;
+///                      tool contacts are evaluated only for the chunk's particles that may touch the
+///                      tool (within a margin at the chunk's last list build; the list is rebuilt before
+///                      particle motion plus tool motion could use up the margin), which gives the
+///                      same contacts as testing every particle;
 ///   finish()           serial: partial sums added in chunk order (tool force, torque, work; stats).
 /// Every sum runs over fixed chunks in a fixed order, so results do not depend on the thread count.
 class ContactSet {
@@ -90,6 +94,20 @@ class ContactSet {
     std::vector<Vec3> rolling_;
     std::vector<std::uint32_t> adj_offset_, adj_entry_;  // CSR over pairs: 2*pair + side
     std::vector<std::vector<ContactPair>> tool_pairs_;
+    // tool candidate lists per particle chunk (see chunk_loads)
+    void build_tool_lists(const ParticleState& s, const std::vector<Tool>& tools, std::size_t c);
+    struct ToolChunk {
+        Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  // tool pose at the chunk's list build
+        Vec3 origin = Vec3::Zero();
+        std::vector<std::uint32_t> near;  // the chunk's particles that may touch the tool, ascending
+    };
+    double tool_margin_ = 0;                   // [m] distance margin of the candidate lists
+    std::vector<ToolChunk> tool_chunks_;       // tool * n_chunks_ + chunk
+    std::vector<std::uint8_t> chunk_listed_;   // per chunk: candidate lists valid
+    std::vector<Vec3> x_tool_build_;           // particle positions at their chunk's list build
+    std::vector<Vec3> chunk_centre_;           // per chunk, at its build: centroid and radius about it
+    std::vector<double> chunk_radius_;
+    std::vector<ToolGeometry> tool_geometry_;  // geometry the lists were built for
 };
 
 }  // namespace stalk
