@@ -3,15 +3,20 @@
 // Engine cases: the 828-sphere ring18 tube (ring + axial bonds, 1656 bonds) run elastic (strengths
 // effectively infinite) from a seeded small random velocity field, contacts on, for a fixed number
 // of steps; the same tube 4x and 16x longer; each with 1 and 2 OpenMP threads.
+// Laboratory cases: one full default test each (core/lab.h: run_bending, run_compression, run_cutting
+// with the default SpecimenSpec, MaterialSpec and protocol, whatever those defaults are), seed 1.
 // Prints one JSON line per case.
 #include "core/bond_kernel.h"
+#include "core/lab.h"
 #include "core/seeding.h"
 #include "core/specimen.h"
 
 #include <CLI/CLI.hpp>
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <ctime>
 #include <random>
@@ -68,6 +73,34 @@ void engine_case(const std::string& name, double factor, int threads, int steps)
     std::fflush(stdout);
 }
 
+/// One default laboratory test; wall seconds (best of `repeat`) and steps per second.
+void lab_case(const std::string& name, int threads, int repeat) {
+    omp_set_num_threads(threads);
+    const SpecimenSpec spec;
+    const MaterialSpec mat;
+    const std::uint64_t seed = 1;
+    double best = INFINITY, cpu_best = INFINITY;
+    TestRun run;
+    for (int r = 0; r < repeat; ++r) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const double c0 = process_cpu_seconds();
+        if (name == "bending") run = run_bending(spec, mat, BendingProtocol{}, seed);
+        if (name == "compression") run = run_compression(spec, mat, CompressionProtocol{}, seed);
+        if (name == "cutting") run = run_cutting(spec, mat, CuttingProtocol{}, seed);
+        const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        best = std::min(best, s);
+        cpu_best = std::min(cpu_best, process_cpu_seconds() - c0);
+    }
+    // peak force printed in full: equal digits at 1 and 2 threads show the run is thread-count independent
+    std::printf(
+        "{\"case\":\"%s\",\"particles\":%zu,\"threads\":%d,\"repeat\":%d,\"seconds\":%.4f,\"steps\":%zu,"
+        "\"steps_per_s\":%.1f,\"time_per_step_us\":%.3f,\"cpu_seconds\":%.4f,\"dt\":%.6g,\"peak_force\":%.17g,"
+        "\"breaks\":%zu,\"kernel\":\"%s\"}\n",
+        name.c_str(), run.specimen.particles, threads, repeat, best, run.steps, run.steps / best, 1e6 * best / run.steps,
+        cpu_best, run.dt, run.peak_force, run.breaks.size(), to_string(bond_kernel_isa()).c_str());
+    std::fflush(stdout);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -77,7 +110,11 @@ int main(int argc, char** argv) {
     std::vector<int> thread_counts{1, 2};
     app.add_option("--steps", steps, "steps per engine case on the 828-sphere tube (longer tubes scale it down)")
         ->check(CLI::PositiveNumber);
-    app.add_option("--case", only, "run only these cases (tube, tube4, tube16)");
+    int repeat = 1;
+    app.add_option("--case", only, "run only these cases (tube, tube4, tube16, bending, compression, cutting)")
+        ->check(CLI::IsMember({"tube", "tube4", "tube16", "bending", "compression", "cutting"}));
+    app.add_option("--repeat", repeat, "laboratory cases: run each this many times, report the fastest")
+        ->check(CLI::PositiveNumber);
     app.add_option("--threads", thread_counts, "OpenMP thread counts to run (default 1 2)");
     std::string isa;
     app.add_option("--kernel", isa, "force the bond/particle kernel variant (portable, avx2_fma, avx512; default: best)")
@@ -100,6 +137,8 @@ int main(int argc, char** argv) {
         if (wanted("tube")) engine_case("tube", 1, threads, steps);
         if (wanted("tube4")) engine_case("tube4", 4, threads, std::max(1, steps / 4));
         if (wanted("tube16")) engine_case("tube16", 16, threads, std::max(1, steps / 16));
+        for (const char* test : {"bending", "compression", "cutting"})
+            if (wanted(test)) lab_case(test, threads, repeat);
     }
     return 0;
 }
