@@ -44,6 +44,19 @@ struct BendingProtocol {
     double end_displacement = 0.020;///< anvil travel before unloading [m]
     bool unload = true;             ///< move the anvil back until it leaves the specimen
     double sample_every = 1e-4;     ///< curve sample spacing in anvil travel [m]
+    /// Testing-machine compliance [m/N], >= 0; default 0 = rigid machine (today's model). A spring of
+    /// this compliance sits in series between the crosshead (which follows the programme) and the
+    /// anvil (a body of the specimen's mass, critically damped against the spring); the curve's x is
+    /// the crosshead travel, as a real machine records it. Quasi-static: x = anvil travel + c F.
+    double machine_compliance = 0;
+    /// Seating offset [m], >= 0; default 0. The anvil starts this far above contact and the curve's x
+    /// is counted from its start (machine zero taken before seating): a zero-force toe of this length,
+    /// the rest of the curve shifted right by it. The anvil still travels end_displacement past contact.
+    double seating_offset = 0;
+    /// Gravity along -z [m/s²], >= 0; default 0 = no gravity (today's press test). When > 0 the supports
+    /// are raised to touch the specimen (it rests on them from the start; it settles during the first
+    /// steps); its weight (~0.3 N) loads the supports, the anvil sees it only through the curve's start.
+    double gravity = 0;
 };
 
 struct CompressionProtocol {
@@ -51,6 +64,14 @@ struct CompressionProtocol {
     double speed = 0.5;             ///< plate speed [m/s]
     bool unload = true;             ///< move the plate back until it leaves the specimen
     double sample_every = 0.005;    ///< curve sample spacing in deflection [fraction of D]
+    /// Testing-machine compliance [m/N], >= 0; default 0 = rigid machine. As BendingProtocol: a spring
+    /// in series with the upper plate; the curve's x is the crosshead travel / D.
+    double machine_compliance = 0;
+    /// Seating offset [m], >= 0; default 0. The upper plate starts this far above the specimen; x is
+    /// counted from its start (toe of offset/D); the plate still travels end_deflection * D past contact.
+    double seating_offset = 0;
+    /// Gravity along -z [m/s²], >= 0; default 0 = no gravity. The specimen rests on the lower plate.
+    double gravity = 0;
 };
 
 struct CuttingProtocol {

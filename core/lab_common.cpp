@@ -2,6 +2,7 @@
 #include "core/validation.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 namespace stalk {
@@ -47,6 +48,9 @@ void validate(const BendingProtocol& p, double diameter) {
     require_positive("tests.bending.sample_every", p.sample_every);
     if (!(p.span > 2 * p.support_radius))
         fail_field("tests.bending.span", "> 2 support_radius (otherwise the two support cylinders overlap)", p.span);
+    require_at_least("tests.bending.machine_compliance", p.machine_compliance, 0.0);
+    require_at_least("tests.bending.seating_offset", p.seating_offset, 0.0);
+    require_at_least("tests.bending.gravity", p.gravity, 0.0);
 }
 
 void validate(const CompressionProtocol& p) {
@@ -54,6 +58,9 @@ void validate(const CompressionProtocol& p) {
         fail_field("tests.compression.end_deflection", "in (0, 0.95)", p.end_deflection);
     require_positive("tests.compression.speed", p.speed);
     require_positive("tests.compression.sample_every", p.sample_every);
+    require_at_least("tests.compression.machine_compliance", p.machine_compliance, 0.0);
+    require_at_least("tests.compression.seating_offset", p.seating_offset, 0.0);
+    require_at_least("tests.compression.gravity", p.gravity, 0.0);
 }
 
 void validate(const CuttingProtocol& p, double diameter) {
@@ -85,6 +92,30 @@ Simulation make_specimen_simulation(const SpecimenSpec& spec, const MaterialSpec
     sim.options.particle_material = mat.particle;
     info = build_specimen(spec, mat.bond, mat.strength, seed, sim);
     return sim;
+}
+
+void add_bending_tools(Simulation& sim, const SpecimenSpec& spec, const MaterialSpec& mat, const BendingProtocol& p) {
+    if (p.gravity > 0) sim.options.gravity = Vec3(0, 0, -p.gravity);
+    const double zb = bottom_surface(sim.state), zt = top_surface(sim.state);
+    const double half = spec.diameter;  // cylinders are longer than the specimen is wide
+    // Support axis heights: under the specimen's bottom (zero gravity: the specimen is only held by the
+    // tools, as before); under gravity the support is raised until it touches the nearest sphere, so the
+    // specimen rests on it from the start instead of falling through the gap between the rings.
+    auto support_z = [&](double xs) {
+        if (!(p.gravity > 0)) return zb - p.support_radius;
+        double z = INFINITY;  // rising from below, the support first touches the sphere with the lowest contact height
+        for (std::size_t k = 0; k < sim.state.size(); ++k) {
+            const double reach = sim.state.radius[k] + p.support_radius, dx = sim.state.x[k].x() - xs;
+            if (std::abs(dx) < reach) z = std::min(z, sim.state.x[k].z() - std::sqrt(reach * reach - dx * dx));
+        }
+        return std::isfinite(z) ? z : zb - p.support_radius;
+    };
+    sim.tools.push_back(make_cylinder("support_left", Vec3(-0.5 * p.span, 0, support_z(-0.5 * p.span)), Vec3::UnitY(),
+                                      p.support_radius, half, mat.tool));
+    sim.tools.push_back(make_cylinder("support_right", Vec3(0.5 * p.span, 0, support_z(0.5 * p.span)), Vec3::UnitY(),
+                                      p.support_radius, half, mat.tool));
+    sim.tools.push_back(make_cylinder("anvil", Vec3(0, 0, zt + p.anvil_radius + p.seating_offset), Vec3::UnitY(),
+                                      p.anvil_radius, half, mat.tool));
 }
 
 SectionShape section_shape(const ParticleState& s, int group) {

@@ -13,6 +13,10 @@ namespace stalk::detail {
 Simulation make_specimen_simulation(const SpecimenSpec& spec, const MaterialSpec& mat, std::uint64_t seed,
                                     const RunOptions& opt, SpecimenInfo& info);
 
+/// The bending rig: supports (tools 0, 1) under the specimen, the anvil (tool 2) above mid-span, raised
+/// by the seating offset; sets the protocol's gravity.
+void add_bending_tools(Simulation& sim, const SpecimenSpec& spec, const MaterialSpec& mat, const BendingProtocol& p);
+
 /// Extents of a cross-section (group) of particle centres, plus one sphere diameter.
 struct SectionShape {
     double height = 0, width = 0;   ///< z and y extents [m]

@@ -8,11 +8,14 @@ namespace stalk {
 
 namespace {
 
-/// The shared press protocol: tool `press` moves down (-z) by `travel` at `speed`, then back up
-/// until it leaves the specimen. `to_x` maps travel [m] to the curve abscissa; samples every `dx`.
+/// The shared press protocol: the crosshead of tool `press` moves down (-z) by `travel` at `speed`, then
+/// back up until the tool leaves the specimen. `to_x` maps crosshead travel [m] to the curve abscissa;
+/// samples every `dx`. With `compliance` > 0 the tool hangs on a machine spring (Tool::compliance) and
+/// has the mass `tool_mass`; the recorded travel is always the crosshead's.
 struct PressMeasure {
     std::size_t press = 0;
     double travel = 0, speed = 0, dx = 0;
+    double compliance = 0, tool_mass = 0;
     bool unload = true;
     std::function<double(double)> to_x;
     std::function<void(const Simulation&)> at_max;  ///< called once at the turning point
@@ -20,6 +23,11 @@ struct PressMeasure {
 
 void run_press(Simulation& sim, const PressMeasure& m, const RunOptions& opt, detail::RunTracker& tr) {
     Tool& tool = sim.tools[m.press];
+    if (m.compliance > 0) {
+        tool.compliance = m.compliance;
+        tool.spring_axis = Vec3::UnitZ();
+        tool.body_mass = m.tool_mass;
+    }
     const double t_load = m.travel / m.speed;
     tool.programme = {MotionSegment{t_load, Vec3(0, 0, -m.speed)}};
     if (m.unload) tool.programme.push_back(MotionSegment{t_load, Vec3(0, 0, m.speed)});
@@ -35,7 +43,7 @@ void run_press(Simulation& sim, const PressMeasure& m, const RunOptions& opt, de
     while (sim.time() < t_total) {
         sim.step();
         vtk.maybe_write(sim);
-        const double travel = -sim.tools[m.press].displacement.z();
+        const double travel = -sim.tools[m.press].crosshead.z();
         const double force = sim.tools[m.press].force.z();  // particles push the tool up
         if (!turned && sim.time() >= t_load) {
             turned = true;
@@ -70,22 +78,18 @@ TestRun run_bending(const SpecimenSpec& spec, const MaterialSpec& mat, const Ben
     Simulation sim = detail::make_specimen_simulation(spec, mat, seed, opt, tr.run.specimen);
     if (p.span >= tr.run.specimen.model_length)
         fail_field("tests.bending.span", "< the specimen length", p.span);
-    const double zb = detail::bottom_surface(sim.state), zt = detail::top_surface(sim.state);
-    const double half = spec.diameter;  // cylinders are longer than the specimen is wide
-    sim.tools.push_back(make_cylinder("support_left", Vec3(-0.5 * p.span, 0, zb - p.support_radius), Vec3::UnitY(),
-                                      p.support_radius, half, mat.tool));
-    sim.tools.push_back(make_cylinder("support_right", Vec3(0.5 * p.span, 0, zb - p.support_radius), Vec3::UnitY(),
-                                      p.support_radius, half, mat.tool));
-    sim.tools.push_back(make_cylinder("anvil", Vec3(0, 0, zt + p.anvil_radius), Vec3::UnitY(), p.anvil_radius, half, mat.tool));
+    detail::add_bending_tools(sim, spec, mat, p);
     const int mid = static_cast<int>(tr.run.specimen.sections / 2);
     const detail::SectionShape s0 = detail::section_shape(sim.state, mid);
     double sag_max = 0;
     PressMeasure m;
     m.press = 2;
-    m.travel = p.end_displacement;
+    m.travel = p.end_displacement + p.seating_offset;
     m.speed = p.speed;
     m.dx = p.sample_every;
     m.unload = p.unload;
+    m.compliance = p.machine_compliance;
+    m.tool_mass = spec.mass;
     m.to_x = [](double travel) { return travel; };
     m.at_max = [&](const Simulation& s) {
         const detail::SectionShape sm = detail::section_shape(s.state, mid);
@@ -108,18 +112,21 @@ TestRun run_compression(const SpecimenSpec& spec, const MaterialSpec& mat, const
     tr.run.test = "compression";
     tr.run.seed = seed;
     Simulation sim = detail::make_specimen_simulation(spec, mat, seed, opt, tr.run.specimen);
+    if (p.gravity > 0) sim.options.gravity = Vec3(0, 0, -p.gravity);
     const double zb = detail::bottom_surface(sim.state), zt = detail::top_surface(sim.state);
     sim.tools.push_back(make_plane("lower_plate", Vec3(0, 0, zb), Vec3::UnitZ(), mat.tool));
-    sim.tools.push_back(make_plane("upper_plate", Vec3(0, 0, zt), -Vec3::UnitZ(), mat.tool));
+    sim.tools.push_back(make_plane("upper_plate", Vec3(0, 0, zt + p.seating_offset), -Vec3::UnitZ(), mat.tool));
     const double D = spec.diameter;
     const int mid = static_cast<int>(tr.run.specimen.sections / 2);
     double h_min = 0;
     PressMeasure m;
     m.press = 1;
-    m.travel = p.end_deflection * D;
+    m.travel = p.end_deflection * D + p.seating_offset;
     m.speed = p.speed;
     m.dx = p.sample_every * D;
     m.unload = p.unload;
+    m.compliance = p.machine_compliance;
+    m.tool_mass = spec.mass;
     m.to_x = [D](double travel) { return travel / D; };
     m.at_max = [&](const Simulation& s) {
         const detail::SectionShape sm = detail::section_shape(s.state, mid);

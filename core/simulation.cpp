@@ -122,6 +122,8 @@ void Simulation::initialize() {
     for (Tool& t : tools) {
         t.initial_com = t.pendulum.centre_of_mass;
         t.omega = t.is_pendulum ? t.pendulum.omega0 : 0.0;
+        // a compliant tool arrives at the programme speed (the machine runs before the first contact)
+        if (t.compliance > 0) t.body_velocity = t.programme_velocity(0.0).dot(t.spring_axis);
     }
     const std::size_t n = state.size();
     scratch_kin_.assign(n, 0);

@@ -3,6 +3,7 @@
 #include "core/validation.h"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 namespace stalk {
@@ -44,7 +45,13 @@ Vec3 Tool::programme_velocity(double t) const {
 }
 
 Vec3 Tool::velocity_at(const Vec3& point, double t) const {
-    if (!is_pendulum) return programme_velocity(t);
+    if (!is_pendulum) {
+        if (compliance > 0) {
+            const Vec3 vp = programme_velocity(t);
+            return vp + (body_velocity - vp.dot(spring_axis)) * spring_axis;
+        }
+        return programme_velocity(t);
+    }
     return omega * pendulum.axis.cross(point - pendulum.pivot);
 }
 
@@ -55,9 +62,25 @@ double Tool::pendulum_energy(const Vec3& gravity) const {
 }
 
 void Tool::advance(double t, double dt, const Vec3& gravity) {
+    if (!is_pendulum && compliance > 0) {
+        // m (w' - w)/dt = -k r' - c (w' - v_h) + F_a, r' = r + (w' - v_h) dt (r: tool ahead of the crosshead
+        // along the axis): implicit in the spring and the damper, explicit in the contact force.
+        const Vec3 vp = programme_velocity(t);
+        const Vec3& a = spring_axis;
+        const double vh = vp.dot(a), k = 1.0 / compliance, m = body_mass;
+        const double c = 2.0 * std::sqrt(k * m);
+        const double r = (displacement - crosshead).dot(a);
+        const double w = (m / dt * body_velocity - k * r + (k * dt + c) * vh + force.dot(a)) / (m / dt + c + k * dt);
+        body_velocity = w;
+        crosshead += vp * dt;
+        displacement = crosshead + (r + (w - vh) * dt) * a;
+        origin = initial_origin + displacement;
+        return;
+    }
     if (!is_pendulum) {
         const Vec3 dx = programme_velocity(t) * dt;
         displacement += dx;
+        crosshead += dx;
         origin += dx;
         return;
     }
@@ -127,6 +150,13 @@ void validate(const Tool& tool) {
     for (const MotionSegment& s : tool.programme) {
         require_at_least(p + ".programme.duration", s.duration, 0);
         for (int k = 0; k < 3; ++k) require_finite(p + ".programme.velocity", s.velocity[k]);
+    }
+    require_at_least(p + ".compliance", tool.compliance, 0.0);
+    if (tool.compliance > 0) {
+        if (tool.is_pendulum) fail_field(p + ".compliance", "0 for a pendulum", tool.compliance);
+        require_positive(p + ".body_mass", tool.body_mass);
+        if (std::abs(tool.spring_axis.norm() - 1.0) > 1e-9)
+            fail_field(p + ".spring_axis", "a unit vector (norm)", tool.spring_axis.norm());
     }
     if (tool.is_pendulum) {
         require_positive(p + ".pendulum.inertia", tool.pendulum.inertia);

@@ -56,10 +56,23 @@ struct Tool {
     bool is_pendulum = false;
     std::vector<MotionSegment> programme;  ///< prescribed motion (ignored for a pendulum); at rest after the last segment
     PendulumSpec pendulum;
+    /// Series spring of a testing machine (prescribed tools only): compliance [m/N] >= 0 along
+    /// `spring_axis`; 0 = rigid (the tool is the programme-driven crosshead). When > 0 the programme
+    /// drives the crosshead and the tool is a body of mass `body_mass` on a spring of stiffness
+    /// 1/compliance with a parallel damper at critical damping of that spring (no steady lag: the
+    /// damper sees only the tool's velocity relative to the crosshead). Across the axis the tool
+    /// follows the crosshead rigidly. Spring and damper are integrated implicitly (stable for any
+    /// compliance); the contact force is explicit, stable when the body is at least as heavy as the
+    /// particles it touches (the laboratory gives it the specimen's mass).
+    double compliance = 0;
+    Vec3 spring_axis = Vec3::UnitZ();  ///< unit axis of the machine spring [-]
+    double body_mass = 0;              ///< [kg], > 0 when compliance > 0
     // state
     double angle = 0;           ///< pendulum rotation from the initial pose [rad]
     double omega = 0;           ///< pendulum angular velocity [rad/s]
     Vec3 displacement = Vec3::Zero();  ///< prescribed tool: displacement from the initial pose [m]
+    Vec3 crosshead = Vec3::Zero();     ///< prescribed tool: programme displacement of the crosshead [m] (= displacement when rigid)
+    double body_velocity = 0;          ///< compliant tool: velocity along spring_axis [m/s] (set from the programme at initialisation)
     Vec3 force = Vec3::Zero();   ///< force the particles exert on the tool, last step [N]
     Vec3 torque = Vec3::Zero();  ///< torque of that force about `origin` (prescribed) or the pivot (pendulum) [N·m]
     double work_on_particles = 0;  ///< work done by the tool on the particles so far [J]
@@ -76,7 +89,8 @@ struct Tool {
     Vec3 programme_velocity(double t) const;
     /// Mechanical energy of a pendulum: kinetic + gravitational potential relative to the start [J].
     double pendulum_energy(const Vec3& gravity) const;
-    /// Advance the pose by dt (prescribed: programme; pendulum: leapfrog with gravity and `torque`).
+    /// Advance the pose by dt (prescribed: programme; compliant: crosshead by the programme, the tool by the
+    /// spring, damper and `force`; pendulum: leapfrog with gravity and `torque`).
     void advance(double t, double dt, const Vec3& gravity);
 
     /// Closest point on the tool surface core and outward normal for a sphere centre p.
