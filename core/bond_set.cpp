@@ -61,6 +61,7 @@ BondId BondSet::add(const ParticleState& s, std::uint32_t i, std::uint32_t j, co
     ref_i.push_back(s.q[i].conjugate() * qb);
     ref_j.push_back(s.q[j].conjugate() * qb);
     intact.push_back(1);
+    damage_.emplace_back();
     criterion = mat.tension_criterion;
     packed_dirty_ = true;
     pairs_dirty_ = true;
@@ -100,6 +101,8 @@ void BondSet::pack(std::size_t n) {
     rec_.assign(kBondRecord * n_slots_, 0.0);
     special_slots_.clear();
     damping_ = false;
+    softening_ = false;
+    damage_.resize(nb);
     const std::size_t ns = n_slots_;
     auto in = [&](BondInField f, std::size_t slot) -> double& { return in_[packed_index(slot, f, kBondInFields)]; };
     std::size_t slot = 0;
@@ -123,6 +126,7 @@ void BondSet::pack(std::size_t n) {
         in(kInCShear, slot) = sec.c_shear;
         in(kInCRot, slot) = sec.c_rot;
         damping_ = damping_ || sec.c_axial > 0 || sec.c_rot > 0;
+        softening_ = softening_ || sec.softening > 0;
         const BondLimits& lim = limits[b];
         const double inv_A = 1.0 / sec.A, rb_I = sec.rb / sec.I;
         in(kInCompN, slot) = per_strength(inv_A, lim.compressive);
@@ -205,18 +209,25 @@ std::size_t BondSet::apply(ParticleState& s, double t) {
 #ifdef _OPENMP
     if (omp_get_max_threads() > 1 && !omp_in_parallel()) {
         SpinBarrier barrier;
+        std::size_t softened_broken = 0;  // written by thread 0 between the barriers
 #pragma omp parallel reduction(+ : newly_broken)
         {
             const std::size_t nt = static_cast<std::size_t>(omp_get_num_threads());
             const std::size_t tid = static_cast<std::size_t>(omp_get_thread_num());
             newly_broken += evaluate_bond_blocks(a, n_blocks * tid / nt, n_blocks * (tid + 1) / nt);
             barrier.wait(static_cast<unsigned>(nt));
+            if (softening_) {
+                if (tid == 0) softened_broken = soften();
+                barrier.wait(static_cast<unsigned>(nt));
+            }
             gather(n * tid / nt, n * (tid + 1) / nt);
         }
+        if (softening_) newly_broken = softened_broken;
     } else
 #endif
     {
         newly_broken = evaluate_bond_blocks(a, 0, n_blocks);
+        if (softening_) newly_broken = soften();
         gather(0, n);
     }
     // 3. strengths <= 0: broken at the first check (ratio INFINITY, first infinite criterion)
@@ -245,6 +256,47 @@ std::size_t BondSet::apply(ParticleState& s, double t) {
     }
     (void)ns;
     return newly_broken;
+}
+
+std::size_t BondSet::soften() {
+    auto O = [this](std::size_t k, BondOutField f) -> double& { return out_[packed_index(k, f, kBondOutFields)]; };
+    std::size_t broken = 0;
+    for (std::size_t k = 0; k < n_active_; ++k) {
+        const std::uint32_t b = slot_bond_[k];
+        const double r = O(k, kOutRatio);
+        const double soft = section[b].softening;
+        const BondLimits& lim = limits[b];
+        const bool special = !(lim.compressive > 0 && lim.tensile > 0 && lim.shear > 0);
+        BondDamage& h = damage_[b];
+        if (!(soft > 0) || special) {  // brittle (or fixed up after the gather): the kernel's verdict
+            broken += r >= 1.0 ? 1 : 0;
+            continue;
+        }
+        if (!(r >= 1.0) && !(h.kappa > 1.0)) continue;  // intact, undamaged
+        // the same steps as soften_bond_loads(), on the packed outputs and records
+        if (r >= 1.0 && h.first_mode == BreakMode::None) h.first_mode = static_cast<BreakMode>(static_cast<int>(O(k, kOutMode)));
+        const double f_old = softening_factor(h.kappa, soft);
+        h.kappa = std::max(h.kappa, r);
+        const double f = softening_factor(h.kappa, soft);
+        const double u0 = O(k, kOutEnergy);
+        last_broken_energy_ += (f_old - f) * u0;  // released at constant deformation
+        double* rec = rec_.data() + k * kBondRecord;
+        for (std::size_t c = 0; c < kBondRecord; ++c) rec[c] *= f;
+        for (BondOutField fld : {kOutEnergy, kOutDamping, kOutAxial, kOutShear, kOutTorsion}) O(k, fld) *= f;
+        O(k, kOutBend2i) *= f * f;
+        O(k, kOutBend2j) *= f * f;
+        const bool br = h.kappa >= 1.0 + soft;
+        O(k, kOutRatio) = br ? h.kappa : f * r;
+        O(k, kOutMode) = br ? static_cast<double>(h.first_mode) : 0.0;
+        broken += br ? 1 : 0;
+    }
+    return broken;
+}
+
+double BondSet::damage(std::size_t b) const {
+    if (b >= size()) throw std::out_of_range("bond index " + std::to_string(b) + " out of range");
+    if (b >= damage_.size()) return 0.0;
+    return 1.0 - softening_factor(damage_[b].kappa, section[b].softening);
 }
 
 BondLoads BondSet::slot_loads(std::size_t k) const {

@@ -77,7 +77,9 @@ struct BondSet {
     std::size_t break_nonpositive(double t);
 
     /// Evaluate all intact bonds, add their forces and moments to s.f / s.t, record failures at time t.
-    /// Returns the number of bonds that broke in this call. Bonds that break still act in this step.
+    /// Returns the number of bonds that broke in this call. Bonds that break brittly (softening 0) still
+    /// act in this step; softening bonds (BondMaterial::softening > 0) are scaled by their damage law
+    /// (soften_bond_loads) before the gather, serially in bond order, and break with zero load.
     std::size_t apply(ParticleState& s, double t);
 
     /// Sum of strain energies and damping powers of intact bonds (from the last apply) [J], [W].
@@ -93,8 +95,15 @@ struct BondSet {
     /// Rebuild the packed evaluation arrays at the next apply (after changing the reference state
     /// of existing bonds from outside).
     void invalidate() { packed_dirty_ = true; }
-    /// Strain energy lost with bonds broken in the last apply [J].
+    /// Strain energy lost with bonds broken in the last apply, plus the energy dissipated by softening
+    /// damage in it (U0 times the drop of (1 - d), U0 the undamaged strain energy) [J].
     double last_broken_energy() const { return last_broken_energy_; }
+    /// Whether any bond softens (BondMaterial::softening > 0): the damage pass runs every apply.
+    bool softening_active() const { return softening_; }
+    /// Damage d in [0, 1] of bond b (0 for brittle bonds and before the peak).
+    double damage(std::size_t b) const;
+    /// Damage history of bond b (kappa: history maximum of the undamaged stress ratio).
+    const BondDamage& damage_history(std::size_t b) const { return damage_[b]; }
 
     /// Sorted list of bonded pairs (i<j) among intact bonds, for contact exclusion.
     bool bonded(std::uint32_t i, std::uint32_t j) const;
@@ -106,6 +115,9 @@ struct BondSet {
     template <class T>
     using AVec = std::vector<T, CacheAlignedAllocator<T>>;
     void pack(std::size_t n_particles);
+    /// Damage law on the kernel outputs of the softening bonds (serial, bond order); returns the bonds
+    /// that break in this apply (brittle ones included), replacing the kernel's count.
+    std::size_t soften();
     BondLoads slot_loads(std::size_t slot) const;
     // packed evaluation arrays: intact bonds in bond order, padded to whole kernel blocks
     bool packed_dirty_ = true;
@@ -119,6 +131,8 @@ struct BondSet {
     AVec<double> rec_;                          // kernel loads on the particles, kBondRecord per slot
     std::vector<std::uint32_t> special_slots_;  // slots with a strength <= 0 (fixed up after the kernel)
     bool damping_ = false;                      // any bond with damping
+    bool softening_ = false;                    // any bond with softening > 0
+    std::vector<BondDamage> damage_;            // per bond: softening history
     // CSR over particles: adj_slot_[adj_offset_[p] .. adj_offset_[p+1]) are the offsets in rec_ of the
     // record halves p receives, first of the bonds where p is i, then where p is j, each in bond order.
     std::vector<std::uint32_t> adj_offset_, adj_slot_;

@@ -25,7 +25,7 @@ struct EnergyAccount {
     double contact_damping = 0;
     double friction = 0;
     double rolling_friction = 0;  ///< rolling resistance of contacts
-    double broken_bonds = 0;     ///< strain energy released by bonds when they broke
+    double broken_bonds = 0;     ///< strain energy released by bonds when they broke, plus softening damage (BondMaterial::softening)
 
     double stored() const { return kinetic + bond_strain + contact_elastic + gravity_potential; }
     double work_in() const { return work_tools + work_external + work_constraints; }

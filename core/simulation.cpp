@@ -144,10 +144,10 @@ void Simulation::step() {
         state.f[p].setZero();
         state.t[p].setZero();
     }
-    if (bonds.apply(state, time_) > 0) {
-        contacts_.invalidate();
-        energy_.broken_bonds += bonds.last_broken_energy();
-    }
+    const std::size_t newly_broken = bonds.apply(state, time_);
+    if (newly_broken > 0) contacts_.invalidate();
+    // softening damage dissipates without breaking: added every step when any bond softens
+    if (newly_broken > 0 || bonds.softening_active()) energy_.broken_bonds += bonds.last_broken_energy();
     if (has_bond_damping_) energy_.bond_damping += bonds.damping_power() * dt_;
     contacts_.clear_rolling(state.size());
     ContactStats cs;

@@ -34,6 +34,7 @@ void validate(const BondMaterial& m, const std::string& prefix) {
     require_positive(prefix + ".radius_multiplier", m.radius_multiplier);
     require_positive(prefix + ".shear_form_factor", m.shear_form_factor);
     require_at_least(prefix + ".damping_ratio", m.damping_ratio, 0.0);
+    require_at_least(prefix + ".softening", m.softening, 0.0);
 }
 
 BondSection make_bond_section(const BondMaterial& mat, double R_i, double R_j, double L0, double m_i, double m_j,
@@ -53,6 +54,7 @@ BondSection make_bond_section(const BondMaterial& mat, double R_i, double R_j, d
     s.k_near = E * s.I * (4.0 + s.phi) / (L0 * (1.0 + s.phi));
     s.k_far = E * s.I * (2.0 - s.phi) / (L0 * (1.0 + s.phi));
     s.k_shear = 12.0 * E * s.I / (L0 * L0 * L0 * (1.0 + s.phi));
+    s.softening = mat.softening;
     if (mat.damping_ratio > 0) {
         // reduced mass / inertia of the two-body mode; a fixed partner (infinite mass) is not special-cased:
         // particle masses are finite in the state even when a DOF is prescribed.
@@ -197,6 +199,30 @@ BondLoads timoshenko_bond_loads(const BondKinematics& k, const BondSection& s, c
     if (out.stress_ratio >= 1.0) {
         out.mode = (r_c >= r_t && r_c >= r_s) ? BreakMode::Compression : (r_t >= r_s ? BreakMode::Tension : BreakMode::Shear);
     }
+    return out;
+}
+
+BondLoads soften_bond_loads(const BondLoads& undamaged, double softening, BondDamage& history) {
+    if (!(softening > 0)) return undamaged;
+    const double r = undamaged.stress_ratio;
+    if (!(r >= 1.0) && !(history.kappa > 1.0)) return undamaged;  // intact (mode is None below ratio 1)
+    if (r >= 1.0 && history.first_mode == BreakMode::None) history.first_mode = undamaged.mode;
+    history.kappa = std::max(history.kappa, r);
+    const double f = softening_factor(history.kappa, softening);
+    BondLoads out = undamaged;
+    out.force_on_j *= f;
+    out.moment_on_i *= f;
+    out.moment_on_j *= f;
+    out.axial *= f;
+    out.shear *= f;
+    out.torsion *= f;
+    out.bending_i *= f;
+    out.bending_j *= f;
+    out.strain_energy *= f;
+    out.damping_power *= f;
+    const bool broken = history.kappa >= 1.0 + softening;
+    out.stress_ratio = broken ? history.kappa : f * r;
+    out.mode = broken ? history.first_mode : BreakMode::None;
     return out;
 }
 

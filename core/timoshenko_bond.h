@@ -41,8 +41,24 @@ struct BondMaterial {
     double poisson = 0.3;           ///< nu [-], G = E / (2(1+nu)); must lie in (-1, 0.5)
     double radius_multiplier = 1.0; ///< lambda: r_b = lambda * min(R_i, R_j) [-] (EDEM's "bonded disk scale"); > 0
     double shear_form_factor = 10.0 / 9.0;  ///< f_s of the cross-section (solid circle 10/9) [-]; phi = 12 E I f_s/(G A L^2)
-    double damping_ratio = 0.0;     ///< viscous bond damping as a fraction of critical, per mode [-]; 0 = none
+    /// Viscous bond damping as a fraction of critical, per mode [-], >= 0; default 0 = none. Each bond gets
+    /// dashpots c = 2 zeta sqrt(m_red k) on its relative axial and shear velocity (k = EA/L0, 12EI/(L0^3(1+phi)),
+    /// m_red the reduced mass of its two particles) and c = 2 zeta sqrt(I_red max(k_near, k_torsion)) on the
+    /// relative angular velocity: an isolated pair vibrates with damping ratio zeta (log decrement
+    /// 2 pi zeta / sqrt(1 - zeta^2)); the dissipation is EnergyAccount::bond_damping.
+    double damping_ratio = 0.0;
     TensionCriterion tension_criterion = TensionCriterion::OuterFibre;
+    /// Post-peak softening [-], >= 0; default 0 = brittle failure (the bond breaks when its stress ratio
+    /// reaches 1). When > 0, a damage law: kappa = history maximum of the undamaged stress ratio (the
+    /// largest stress/strength over the three modes and both ends); for kappa > 1 the bond's loads are
+    /// scaled by (1 - d) with (1 - d) kappa = max(0, 1 - (kappa - 1)/softening): under monotonic loading
+    /// the effective stress ratio falls linearly from 1 to 0 while the deformation grows from the peak to
+    /// (1 + softening) times it; unloading is secant (to the origin), damage never heals. The bond breaks
+    /// (a break event with the mode that first reached 1, at the step where d reaches 1) when
+    /// kappa >= 1 + softening. Fracture energy per unit bond volume in uniaxial tension:
+    /// (1 + softening) sigma_T^2 / (2 E) (brittle: sigma_T^2 / (2 E)), i.e. the work of the force-elongation
+    /// triangle (1 + softening) F_peak delta_peak / 2 with F_peak = sigma_T A, delta_peak = sigma_T L0 / E.
+    double softening = 0.0;
 };
 void validate(const BondMaterial& m, const std::string& prefix = "bond");
 
@@ -60,6 +76,7 @@ struct BondSection {
     // viscous damping coefficients (0 when damping_ratio = 0)
     double c_axial = 0, c_shear = 0;  ///< [N·s/m]
     double c_rot = 0;                 ///< [N·m·s/rad]
+    double softening = 0;             ///< BondMaterial::softening [-]
 };
 BondSection make_bond_section(const BondMaterial& mat, double R_i, double R_j, double L0, double m_i, double m_j,
                               double I_i, double I_j);
@@ -106,6 +123,28 @@ inline Vec3 rotation_vector(const Quat& r) {
 /// The force law: pure function of the kinematics, section and limits.
 BondLoads timoshenko_bond_loads(const BondKinematics& k, const BondSection& s, const BondLimits& lim,
                                 TensionCriterion criterion);
+
+/// Damage law of BondMaterial::softening: the secant factor (1 - d) for the history maximum `kappa` of
+/// the undamaged stress ratio; 1 while kappa <= 1, 0 once kappa >= 1 + softening.
+inline double softening_factor(double kappa, double softening) {
+    if (!(kappa > 1.0)) return 1.0;
+    if (!(softening > 0)) return 0.0;
+    const double r = 1.0 - (kappa - 1.0) / softening;
+    return r > 0 ? r / kappa : 0.0;
+}
+
+/// History of a softening bond.
+struct BondDamage {
+    double kappa = 0;                        ///< history maximum of the undamaged stress ratio [-]
+    BreakMode first_mode = BreakMode::None;  ///< criterion that first reached ratio 1
+};
+
+/// Reference damage law (scalar): from the undamaged loads of timoshenko_bond_loads(), update the history
+/// and return the loads scaled by (1 - d) (forces, moments, internal forces, strain energy, damping power;
+/// stress_ratio = (1 - d) x undamaged ratio, the current stress/strength). mode = first_mode once
+/// kappa >= 1 + softening (broken), else None. With softening <= 0 the loads are returned unchanged
+/// (brittle: broken at ratio >= 1, loads acting in the breaking step) and the history is not touched.
+BondLoads soften_bond_loads(const BondLoads& undamaged, double softening, BondDamage& history);
 
 /// Bond frame in a particle's body frame at creation: x axis along x_j - x_i, a deterministic
 /// perpendicular y axis. `q_particle` is the particle's orientation at creation.
