@@ -1,5 +1,6 @@
 #include "core/specimen.h"
 
+#include "core/seeding.h"
 #include "core/validation.h"
 
 #include <cmath>
@@ -22,6 +23,7 @@ void validate(const SpecimenSpec& s) {
     require_closed_interval("specimen.moisture", s.moisture, 0.0, 1.0);
     if (s.layout == SpecimenLayout::Ring18 && s.ring_particles < 6)
         fail_field("specimen.ring_particles", ">= 6", s.ring_particles);
+    require_at_least("specimen.pith_modulus_ratio", s.pith_modulus_ratio, 0.0);
     if (!s.ring_bonds && !s.axial_bonds && !s.diagonal_bonds)
         throw std::invalid_argument("specimen: at least one of ring_bonds, axial_bonds, diagonal_bonds must be true");
 }
@@ -71,16 +73,38 @@ SpecimenInfo build_specimen(const SpecimenSpec& spec, const BondMaterial& bond, 
     const int sections = std::max(2, static_cast<int>(std::lround(spec.length / d)));
     const double R = 0.5 * d;
     const std::size_t n = static_cast<std::size_t>(per) * sections;
+    const bool pith = spec.pith_modulus_ratio > 0;
     info.sphere_radius = R;
     info.sections = static_cast<std::size_t>(sections);
     info.particles = n;
-    info.density = spec.mass / (static_cast<double>(n) * 4.0 / 3.0 * M_PI * R * R * R);
     info.model_length = sections * d;
     info.seed = seed;
+    // Rind spheres share the rind mass; with a pith, each section's pith sphere carries the pith cylinder
+    // inside the rind (radius r_in = innermost centre radius - R) at kPithDensityRatio of the rind's
+    // apparent density (rind: the annulus r_in..D/2). Pith mass fraction of a section:
+    // q = k A_p / (k A_p + A_r), A_p = pi r_in^2, A_r = pi ((D/2)^2 - r_in^2).
+    double inner = INFINITY;
+    for (const auto& p : pts) inner = std::min(inner, p.norm());
+    const double r_in = std::max(0.0, inner - R);
+    const double A_p = M_PI * r_in * r_in, A_r = M_PI * (0.25 * spec.diameter * spec.diameter - r_in * r_in);
+    const double q = pith ? kPithDensityRatio * A_p / (kPithDensityRatio * A_p + A_r) : 0.0;
+    const double sphere_volume = 4.0 / 3.0 * M_PI * R * R * R;
+    info.density = pith ? (1.0 - q) * spec.mass / (static_cast<double>(n) * sphere_volume)
+                        : spec.mass / (static_cast<double>(n) * 4.0 / 3.0 * M_PI * R * R * R);  // (as before the pith)
+    const double pith_density = pith ? q * spec.mass / (static_cast<double>(sections) * sphere_volume) : 0.0;
     const std::uint32_t base = static_cast<std::uint32_t>(sim.state.size());
     for (int s = 0; s < sections; ++s) {
         const double x = (s - 0.5 * (sections - 1)) * d;
         for (const auto& p : pts) sim.state.add_sphere(Vec3(x, p.x(), p.y()), R, info.density, s);
+    }
+    const std::uint32_t pith_base = static_cast<std::uint32_t>(sim.state.size());
+    if (pith) {
+        for (int s = 0; s < sections; ++s) {
+            const double x = (s - 0.5 * (sections - 1)) * d;
+            sim.state.add_sphere(Vec3(x, 0, 0), R, pith_density, s);
+            info.pith_mass += sim.state.mass.back();
+        }
+        info.pith_particles = static_cast<std::size_t>(sections);
     }
     // bonds: pairs at centre distance d (within a section, within 1e-6 relative) and between sections
     std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs;
@@ -113,6 +137,29 @@ SpecimenInfo build_specimen(const SpecimenSpec& spec, const BondMaterial& bond, 
     for (std::size_t k = 0; k < pairs.size(); ++k)
         sim.bonds.add(sim.state, pairs[k].first, pairs[k].second, bond,
                       BondLimits{draws[k].compressive, draws[k].tensile, draws[k].shear});
+    if (pith) {
+        // spokes to the innermost ring of the section, then the pith axis; drawn after (and independently
+        // of) the rind bonds, so the rind's strengths are the same with and without a pith
+        std::vector<std::pair<std::uint32_t, std::uint32_t>> pp;
+        for (int s = 0; s < sections; ++s) {
+            const std::uint32_t c = pith_base + static_cast<std::uint32_t>(s);
+            const std::uint32_t off = base + static_cast<std::uint32_t>(s * per);
+            for (int a = 0; a < per; ++a)
+                if (std::abs(pts[a].norm() - inner) < tol) pp.emplace_back(c, off + a);
+            if (s + 1 < sections) pp.emplace_back(c, c + 1);
+        }
+        BondMaterial pith_bond = bond;
+        pith_bond.youngs_modulus = spec.pith_modulus_ratio * bond.youngs_modulus;
+        StrengthSpec pith_strength = strength;
+        pith_strength.mean_compressive *= spec.pith_modulus_ratio;
+        pith_strength.mean_tensile *= spec.pith_modulus_ratio;
+        pith_strength.mean_shear *= spec.pith_modulus_ratio;
+        const std::vector<BondStrength> pd = draw_bond_strengths(pith_strength, derive_seed(seed, 0x9174), pp.size());
+        for (std::size_t k = 0; k < pp.size(); ++k)
+            sim.bonds.add(sim.state, pp[k].first, pp[k].second, pith_bond,
+                          BondLimits{pd[k].compressive, pd[k].tensile, pd[k].shear});
+        info.pith_bonds = pp.size();
+    }
     return info;
 }
 

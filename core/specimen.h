@@ -34,15 +34,29 @@ struct SpecimenSpec {
     bool ring_bonds = true;      ///< bond neighbours within a cross-section
     bool axial_bonds = true;     ///< bond each sphere to the same sphere of the next cross-section
     bool diagonal_bonds = false; ///< also bond to the two circumferential neighbours of the next section (ring18)
+    /// Pith core [-], >= 0; default 0 = hollow tube (no pith particles at all). When > 0: one pith sphere
+    /// per cross-section on the axis (radius = the rind spheres'), bonded by radial "spoke" bonds to every
+    /// sphere of the innermost ring of its section (ring18: the ring; hexagon18: the inner six) and axially
+    /// to the pith spheres of the neighbouring sections. Pith bonds: Young's modulus = ratio x the rind
+    /// bond modulus, strengths (means; the same CoVs and draws rule) = ratio x the rind's (the pith fails
+    /// at the rind's failure strain), same Poisson ratio, bond radius rule, damping, softening.
+    /// Literature: rind/pith modulus ~17 (ratio ~0.06, physics.md §5). Mass: the pith sphere of a section
+    /// carries the pith cylinder inside the rind at kPithDensityRatio of the rind's apparent density;
+    /// the rind and pith masses together equal `mass`.
+    double pith_modulus_ratio = 0;
 };
+/// Apparent density of the pith over that of the rind [-] (maize: pith ~0.1-0.2 g/cm³, rind ~1.2 g/cm³).
+constexpr double kPithDensityRatio = 0.1;
 void validate(const SpecimenSpec& s);
 
 struct SpecimenInfo {
     std::size_t particles = 0, sections = 0;
     std::size_t ring_bonds = 0, axial_bonds = 0, diagonal_bonds = 0;
+    std::size_t pith_particles = 0, pith_bonds = 0;  ///< pith core (0 without one)
+    double pith_mass = 0;           ///< total mass of the pith spheres [kg]
     double sphere_radius = 0;       ///< [m]
     double ring_radius = 0;         ///< radius of the sphere centres (ring18) / of the outer ring (hexagon) [m]
-    double density = 0;             ///< particle density that matches the mass [kg/m³]
+    double density = 0;             ///< rind particle density that matches the mass [kg/m³]
     double model_length = 0;        ///< end-to-end length of the model, sections * d [m]
     StrengthDrawReport strengths;   ///< draw statistics (bonds broken from the start etc.)
     std::uint64_t seed = 0;         ///< seed of the strength draws
