@@ -122,6 +122,8 @@ void Simulation::initialize() {
     for (Tool& t : tools) {
         t.initial_com = t.pendulum.centre_of_mass;
         t.omega = t.is_pendulum ? t.pendulum.omega0 : 0.0;
+        // a compliant tool arrives at the programme speed (the machine runs before the first contact)
+        if (t.compliance > 0) t.body_velocity = t.programme_velocity(0.0).dot(t.spring_axis);
     }
     forces_zero_ = false;
     has_bond_damping_ = false;
@@ -139,10 +141,10 @@ void Simulation::step() {
         }
     }
     forces_zero_ = false;
-    if (bonds.apply(state, time_) > 0) {  // a parallel region of its own (bond_set.cpp)
-        contacts_.invalidate();
-        energy_.broken_bonds += bonds.last_broken_energy();
-    }
+    const std::size_t newly_broken = bonds.apply(state, time_);  // a parallel region of its own (bond_set.cpp)
+    if (newly_broken > 0) contacts_.invalidate();
+    // softening damage dissipates without breaking: added every step when any bond softens
+    if (newly_broken > 0 || bonds.softening_active()) energy_.broken_bonds += bonds.last_broken_energy();
     if (has_bond_damping_) energy_.bond_damping += bonds.damping_power() * dt_;
     const bool any_contacts = options.contacts || !tools.empty();
     if (any_contacts) contacts_.prepare(state, tools, options.contacts);
