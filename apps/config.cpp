@@ -223,12 +223,14 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"specimen.moisture", "/specimen/moisture"},
             {"specimen.layout", "/specimen/layout"},
             {"specimen.ring_particles", "/specimen/ring_particles"},
+            {"specimen.pith_modulus_ratio", "/specimen/pith_modulus_ratio"},
             {"material.bond.youngs_modulus", "/material/bond/youngs_modulus_Pa"},
             {"material.bond.poisson", "/material/bond/poisson"},
             {"material.bond.radius_multiplier", "/material/bond/radius_multiplier"},
             {"material.bond.shear_form_factor", "/material/bond/shear_form_factor"},
             {"material.bond.damping_ratio", "/material/bond/damping_ratio"},
             {"material.bond.tension_criterion", "/material/bond/tension_criterion"},
+            {"material.bond.softening", "/material/bond/softening"},
             {"strength.mean_compressive", "/material/strength/mean_compressive_Pa"},
             {"strength.mean_tensile", "/material/strength/mean_tensile_Pa"},
             {"strength.mean_shear", "/material/strength/mean_shear_Pa"},
@@ -244,9 +246,15 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"tests.bending.speed", "/tests/bending/speed_m_per_s"},
             {"tests.bending.end_displacement", "/tests/bending/end_displacement_m"},
             {"tests.bending.sample_every", "/tests/bending/sample_every_m"},
+            {"tests.bending.machine_compliance", "/tests/bending/machine_compliance_m_per_N"},
+            {"tests.bending.seating_offset", "/tests/bending/seating_offset_m"},
+            {"tests.bending.gravity", "/tests/bending/gravity_m_per_s2"},
             {"tests.compression.end_deflection", "/tests/compression/end_deflection"},
             {"tests.compression.speed", "/tests/compression/speed_m_per_s"},
             {"tests.compression.sample_every", "/tests/compression/sample_every"},
+            {"tests.compression.machine_compliance", "/tests/compression/machine_compliance_m_per_N"},
+            {"tests.compression.seating_offset", "/tests/compression/seating_offset_m"},
+            {"tests.compression.gravity", "/tests/compression/gravity_m_per_s2"},
             {"calibration.seeds", "/calibration/seeds"},
             {"calibration.covs", "/calibration/covs"},
             {"calibration.weights.bending", "/calibration/weights/bending"},
@@ -424,6 +432,7 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
         s.boolean("ring_bonds", p.ring_bonds);
         s.boolean("axial_bonds", p.axial_bonds);
         s.boolean("diagonal_bonds", p.diagonal_bonds);
+        s.number("pith_modulus_ratio", p.pith_modulus_ratio);
         s.finish();
     }
     {
@@ -438,6 +447,7 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
             s.number("damping_ratio", b.damping_ratio);
             s.choice("tension_criterion", b.tension_criterion, {"outer_fibre", "reference_minus"},
                      tension_criterion_from_string);
+            s.number("softening", b.softening);
             s.finish();
         }
         {
@@ -478,6 +488,9 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
             s.number("end_displacement_m", p.end_displacement);
             s.boolean("unload", p.unload);
             s.number("sample_every_m", p.sample_every);
+            s.number("machine_compliance_m_per_N", p.machine_compliance);
+            s.number("seating_offset_m", p.seating_offset);
+            s.number("gravity_m_per_s2", p.gravity);
             s.finish();
         }
         {
@@ -487,6 +500,9 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
             s.number("speed_m_per_s", p.speed);
             s.boolean("unload", p.unload);
             s.number("sample_every", p.sample_every);
+            s.number("machine_compliance_m_per_N", p.machine_compliance);
+            s.number("seating_offset_m", p.seating_offset);
+            s.number("gravity_m_per_s2", p.gravity);
             s.finish();
         }
         {
@@ -603,13 +619,15 @@ json to_json(const StudyConfig& c) {
                      {"ring_particles", sp.ring_particles},
                      {"ring_bonds", sp.ring_bonds},
                      {"axial_bonds", sp.axial_bonds},
-                     {"diagonal_bonds", sp.diagonal_bonds}};
+                     {"diagonal_bonds", sp.diagonal_bonds},
+                     {"pith_modulus_ratio", sp.pith_modulus_ratio}};
     j["material"]["bond"] = {{"youngs_modulus_Pa", m.bond.youngs_modulus},
                              {"poisson", m.bond.poisson},
                              {"radius_multiplier", m.bond.radius_multiplier},
                              {"shear_form_factor", m.bond.shear_form_factor},
                              {"damping_ratio", m.bond.damping_ratio},
-                             {"tension_criterion", to_string(m.bond.tension_criterion)}};
+                             {"tension_criterion", to_string(m.bond.tension_criterion)},
+                             {"softening", m.bond.softening}};
     j["material"]["strength"] = {{"mean_compressive_Pa", st.mean_compressive},
                                  {"mean_tensile_Pa", st.mean_tensile},
                                  {"mean_shear_Pa", st.mean_shear},
@@ -628,12 +646,18 @@ json to_json(const StudyConfig& c) {
                              {"speed_m_per_s", b.speed},
                              {"end_displacement_m", b.end_displacement},
                              {"unload", b.unload},
-                             {"sample_every_m", b.sample_every}};
+                             {"sample_every_m", b.sample_every},
+                             {"machine_compliance_m_per_N", b.machine_compliance},
+                             {"seating_offset_m", b.seating_offset},
+                             {"gravity_m_per_s2", b.gravity}};
     const CompressionProtocol& cp = c.compression;
     j["tests"]["compression"] = {{"end_deflection", cp.end_deflection},
                                  {"speed_m_per_s", cp.speed},
                                  {"unload", cp.unload},
-                                 {"sample_every", cp.sample_every}};
+                                 {"sample_every", cp.sample_every},
+                                 {"machine_compliance_m_per_N", cp.machine_compliance},
+                                 {"seating_offset_m", cp.seating_offset},
+                                 {"gravity_m_per_s2", cp.gravity}};
     const CuttingProtocol& cu = c.cutting;
     j["tests"]["cutting"] = {{"pendulum_mass_kg", cu.pendulum_mass},
                              {"arm_length_m", cu.arm_length},

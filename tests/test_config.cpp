@@ -63,12 +63,14 @@ StudyConfig all_changed() {
     c.specimen.ring_bonds = false;
     c.specimen.axial_bonds = false;
     c.specimen.diagonal_bonds = true;
+    c.specimen.pith_modulus_ratio = 0.06;
     c.material.bond.youngs_modulus = 2.5e9;
     c.material.bond.poisson = 0.2;
     c.material.bond.radius_multiplier = 0.8;
     c.material.bond.shear_form_factor = 1.2;
     c.material.bond.damping_ratio = 0.05;
     c.material.bond.tension_criterion = TensionCriterion::ReferenceMinus;
+    c.material.bond.softening = 0.5;
     c.material.strength.mean_compressive = 1e7;
     c.material.strength.mean_tensile = 2e7;
     c.material.strength.mean_shear = 3e7;
@@ -82,6 +84,12 @@ StudyConfig all_changed() {
     c.material.tool = ContactMaterial{200e9, 0.29, 0.7, 0.2, 0.03};
     c.bending = BendingProtocol{0.09, 0.006, 0.007, 0.25, 0.015, false, 2e-4};
     c.compression = CompressionProtocol{0.5, 0.3, false, 0.01};
+    c.bending.machine_compliance = 1e-6;
+    c.bending.seating_offset = 2e-4;
+    c.bending.gravity = 9.81;
+    c.compression.machine_compliance = 2e-6;
+    c.compression.seating_offset = 3e-4;
+    c.compression.gravity = 9.8;
     c.cutting.pendulum_mass = 4;
     c.cutting.arm_length = 0.45;
     c.cutting.pendulum_inertia = 1.1;

@@ -240,3 +240,40 @@ TEST_CASE("tool friction acts at the supports, the anvil, the plates and the kni
         }
     }
 }
+
+TEST_CASE("effect options: validation names the field, the rule and the value", "[lab][effects]") {
+    auto check = [](auto fn, const char* field, const char* value) {
+        CHECK_THROWS_WITH(fn(), Catch::Contains(field) && Catch::Contains(">= 0") && Catch::Contains(value));
+    };
+    const double D = 18.2e-3;
+    BendingProtocol b;
+    b.machine_compliance = -1e-6;
+    check([&] { validate(b, D); }, "tests.bending.machine_compliance", "-1e-06");
+    b = BendingProtocol{};
+    b.seating_offset = -0.001;
+    check([&] { validate(b, D); }, "tests.bending.seating_offset", "-0.001");
+    b = BendingProtocol{};
+    b.gravity = -9.81;
+    check([&] { validate(b, D); }, "tests.bending.gravity", "-9.81");
+    CompressionProtocol c;
+    c.machine_compliance = -2;
+    check([&] { validate(c); }, "tests.compression.machine_compliance", "-2");
+    c = CompressionProtocol{};
+    c.seating_offset = -3;
+    check([&] { validate(c); }, "tests.compression.seating_offset", "-3");
+    c = CompressionProtocol{};
+    c.gravity = -4;
+    check([&] { validate(c); }, "tests.compression.gravity", "-4");
+    MaterialSpec m;
+    m.bond.softening = -0.5;
+    check([&] { validate(m); }, "material.bond.softening", "-0.5");
+    // the defaults are today's model
+    CHECK(BendingProtocol{}.machine_compliance == 0);
+    CHECK(BendingProtocol{}.seating_offset == 0);
+    CHECK(BendingProtocol{}.gravity == 0);
+    CHECK(CompressionProtocol{}.machine_compliance == 0);
+    CHECK(CompressionProtocol{}.seating_offset == 0);
+    CHECK(CompressionProtocol{}.gravity == 0);
+    CHECK(BondMaterial{}.softening == 0);
+    CHECK(SpecimenSpec{}.pith_modulus_ratio == 0);
+}
