@@ -276,6 +276,7 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"tests.cutting.sample_every", "/tests/cutting/sample_every_s"},
             {"tests.cutting.local_damping", "/tests/cutting/local_damping"},
             {"tests.cutting.viscous_damping", "/tests/cutting/viscous_damping"},
+            {"tests.cutting.time_step_fraction", "/tests/cutting/time_step_fraction"},
             {"simulation.time_step", "/simulation/time_step_s"},
             {"simulation.time_step_fraction", "/simulation/time_step_fraction"},
             {"simulation.local_damping", "/simulation/local_damping"},
@@ -507,6 +508,7 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
             s.number("sample_every_s", p.sample_every);
             s.number("local_damping", p.local_damping);
             s.number("viscous_damping", p.viscous_damping);
+            s.number("time_step_fraction", p.time_step_fraction);
             s.finish();
         }
         t.finish();
@@ -651,7 +653,8 @@ json to_json(const StudyConfig& c) {
                              {"max_time_s", cu.max_time},
                              {"sample_every_s", cu.sample_every},
                              {"local_damping", cu.local_damping},
-                             {"viscous_damping", cu.viscous_damping}};
+                             {"viscous_damping", cu.viscous_damping},
+                             {"time_step_fraction", cu.time_step_fraction}};
     j["simulation"] = {{"time_step_s", o.time_step},
                        {"time_step_fraction", o.time_step_fraction},
                        {"local_damping", o.local_damping},

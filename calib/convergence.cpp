@@ -125,15 +125,15 @@ std::vector<ConvergenceRow> speed_convergence(const LabSetup& lab, const Materia
     }
     if (cutting) {
         LabSetup fine = lab;
-        fine.run.simulation.time_step_fraction *= 0.5;
+        fine.cutting.time_step_fraction *= 0.5;
         const ModelRuns a = run_model(lab, mat, seeds, false, false, true);
         require_complete(a);
         const ModelRuns b = run_model(fine, mat, seeds, false, false, true);
         require_complete(b);
         ConvergenceRow r;
         r.test = "cutting";
-        r.parameter = lab.run.simulation.time_step_fraction;
-        r.parameter_half = fine.run.simulation.time_step_fraction;
+        r.parameter = lab.cutting.time_step_fraction;
+        r.parameter_half = fine.cutting.time_step_fraction;
         fill_common(r, a.cutting, b.cutting);
         r.kinetic_prepeak = r.kinetic_ratio;
         r.kinetic_prepeak_half = r.kinetic_ratio_half;

@@ -71,6 +71,10 @@ struct CuttingProtocol {
     /// dissipation (bond damping_ratio, contact restitution, friction) acts in every test.
     double local_damping = 0;         ///< Cundall local damping of the specimen during the cut [-], in [0, 1)
     double viscous_damping = 0;       ///< mass-proportional viscous damping during the cut [1/s], >= 0
+    /// Fraction of the critical time step during the cut, in (0, 1], instead of
+    /// simulation.time_step_fraction (an explicit simulation.time_step still wins). At 0.3 the mean
+    /// cutting work is 10 % above its value at 0.15 (README: convergence study).
+    double time_step_fraction = 0.15;
 };
 void validate(const BendingProtocol& p, double diameter);
 void validate(const CompressionProtocol& p);

@@ -77,6 +77,8 @@ void validate(const CuttingProtocol& p, double diameter) {
     require_positive("tests.cutting.sample_every", p.sample_every);
     if (!(p.local_damping >= 0 && p.local_damping < 1)) fail_field("tests.cutting.local_damping", "in [0, 1)", p.local_damping);
     require_at_least("tests.cutting.viscous_damping", p.viscous_damping, 0.0);
+    if (!(p.time_step_fraction > 0 && p.time_step_fraction <= 1))
+        fail_field("tests.cutting.time_step_fraction", "in (0, 1]", p.time_step_fraction);
     if (!(p.support_span > 2 * p.support_radius + p.knife_thickness))
         fail_field("tests.cutting.support_span", "> 2 support_radius + knife_thickness (otherwise supports and knife overlap)",
                    p.support_span);

@@ -27,6 +27,7 @@ TestRun run_cutting(const SpecimenSpec& spec, const MaterialSpec& mat, const Cut
     // the quasi-static damping of the press tests is not applied to this impact (see CuttingProtocol)
     sim.options.local_damping = p.local_damping;
     sim.options.viscous_damping = p.viscous_damping;
+    sim.options.time_step_fraction = p.time_step_fraction;
     const double D = spec.diameter, R = tr.run.specimen.sphere_radius;
     double ymax = -INFINITY;
     for (std::size_t k = 0; k < sim.state.size(); ++k) ymax = std::max(ymax, sim.state.x[k].y() + R);
