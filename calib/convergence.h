@@ -1,7 +1,7 @@
 // Convergence study of the loading protocols: is the configured loading slow enough (and damped
 // enough) to be quasi-static? Each press test (bending, compression) is run at its speed and at half
-// of it; the cutting test is a dynamic pendulum impact at a physical knife speed, so there the time
-// step is halved instead. Every run uses the same seeds at both settings (common random numbers).
+// of it; the cutting test is a dynamic pendulum impact at a physical knife speed, so there its time
+// step (tests.cutting.time_step_fraction) is halved instead. Every run uses the same seeds at both settings (common random numbers).
 //
 // Two measures of the change are reported, because brittle bond failure makes a single curve after
 // its peak chaotic: which of several nearly equally loaded bonds breaks first decides the rest of the
