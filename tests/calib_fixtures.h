@@ -16,6 +16,10 @@ inline LabSetup small_lab() {
     lab.compression.speed = 1.0;
     lab.compression.sample_every = 0.02;
     lab.cutting.support_span = 0.030;
+    // The recovery test's valley was measured with the cut at 0.3 of the critical step; the default
+    // is now 0.15 (convergence study), under which S_C drifts to +67 % along the valley at J = 0.03.
+    // This fixture tests the calibration pipeline, not the cut's time-step convergence.
+    lab.cutting.time_step_fraction = 0.3;
     return lab;
 }
 
