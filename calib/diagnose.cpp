@@ -1,0 +1,806 @@
+#include "calib/diagnose.h"
+
+#include "core/seeding.h"
+
+#include <gsl/gsl_cdf.h>
+#include <gsl/gsl_multifit_nlinear.h>
+#include <gsl/gsl_randist.h>
+#include <gsl/gsl_rng.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+
+namespace stalk {
+
+namespace {
+constexpr std::uint64_t kNoiseTag = 0xD1A6;
+
+Curve measured_on_grid(const MeasuredCurve& m, double diameter) {
+    Curve c;
+    c.x = m.x;
+    if (m.x_unit == "m" && m.test == "compression")
+        for (double& x : c.x) x /= diameter;
+    c.force = m.y;
+    c.branch = m.branch;
+    return c;
+}
+
+std::string fmt(double v, int prec = 4) {
+    std::ostringstream s;
+    s.precision(prec);
+    s << v;
+    return s.str();
+}
+}  // namespace
+
+std::vector<std::size_t> OutputRows::rows_of(const std::string& t) const {
+    std::vector<std::size_t> r;
+    for (std::size_t i = 0; i < test.size(); ++i)
+        if (test[i] == t) r.push_back(i);
+    return r;
+}
+
+OutputRows output_rows(const MeasuredSet& meas) {
+    OutputRows rows;
+    const double n_set = std::max(1, meas.specimen.n_specimens);
+    auto add_curve = [&](const MeasuredCurve& mc, const std::string& t) {
+        const Curve c = measured_on_grid(mc, meas.specimen.diameter_m);
+        for (std::size_t k = 0; k < c.x.size(); ++k) {
+            rows.test.push_back(t);
+            rows.x.push_back(c.x[k]);
+            rows.branch.push_back(c.branch.empty() ? 0 : c.branch[k]);
+            rows.measured.push_back(c.force[k]);
+            rows.measured_sd.push_back(mc.y_sd.empty() ? 0.0 : mc.y_sd[k]);
+            rows.n_measured.push_back(n_set);
+        }
+    };
+    if (meas.bending) add_curve(*meas.bending, "bending");
+    if (meas.compression) add_curve(*meas.compression, "compression");
+    if (meas.cutting_work) {
+        rows.test.push_back("cutting");
+        rows.x.push_back(0);
+        rows.branch.push_back(0);
+        rows.measured.push_back(meas.cutting_work->mean);
+        rows.measured_sd.push_back(meas.cutting_work->sd);
+        rows.n_measured.push_back(std::max(1, meas.cutting_work->n_specimens));
+    }
+    if (rows.size() == 0) throw std::invalid_argument("diagnose: the measured set " + meas.name + " has no test data");
+    return rows;
+}
+
+DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
+                         const ParameterSpace& space) {
+    DiagnosisModel m;
+    m.theta_names = {"log_S_C", "log_S_T", "log_S_S"};
+    m.theta_lower.assign(3, std::log(space.strength_min));
+    m.theta_upper.assign(3, std::log(space.strength_max));
+    if (space.fit_modulus) {
+        m.theta_names.push_back("log_E");
+        m.theta_lower.push_back(std::log(space.modulus_min));
+        m.theta_upper.push_back(std::log(space.modulus_max));
+    }
+    const bool bend = rows.has("bending"), comp = rows.has("compression"), cut = rows.has("cutting");
+    Curve bend_grid, comp_grid;
+    if (bend) bend_grid = measured_on_grid(*meas.bending, meas.specimen.diameter_m);
+    if (comp) comp_grid = measured_on_grid(*meas.compression, meas.specimen.diameter_m);
+    const std::vector<std::size_t> rb = rows.rows_of("bending"), rc = rows.rows_of("compression"),
+                                   rw = rows.rows_of("cutting");
+    const std::size_t nrows = rows.size();
+    m.run = [=](const std::vector<ModelPoint>& points, const std::vector<std::uint64_t>& seeds) {
+        const std::size_t np = points.size(), ns = seeds.size();
+        std::vector<LabSetup> labs(np);
+        std::vector<MaterialSpec> mats(np);
+        for (std::size_t p = 0; p < np; ++p) {
+            labs[p] = lab;
+            for (const auto& [name, g] : points[p].effects) apply_effect(labs[p], name, g);
+            std::vector<double> params;
+            for (double t : points[p].theta) params.push_back(std::exp(t));
+            mats[p] = material_at(labs[p], params, cov);
+            labs[p].run.progress = nullptr;
+            labs[p].run.vtk_dir.clear();
+        }
+        struct Task {
+            std::size_t p, s;
+            int test;
+        };
+        std::vector<Task> tasks;
+        for (std::size_t p = 0; p < np; ++p)
+            for (std::size_t s = 0; s < ns; ++s) {
+                if (bend) tasks.push_back({p, s, 0});  // the longest first: better load balance
+                if (comp) tasks.push_back({p, s, 1});
+                if (cut) tasks.push_back({p, s, 2});
+            }
+        std::vector<Eigen::MatrixXd> out(np, Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(nrows), static_cast<Eigen::Index>(ns)));
+        std::vector<std::string> failures(tasks.size());
+#pragma omp parallel for schedule(dynamic, 1)
+        for (std::ptrdiff_t k = 0; k < static_cast<std::ptrdiff_t>(tasks.size()); ++k) {
+            const Task t = tasks[k];
+            const LabSetup& L = labs[t.p];
+            try {
+                if (t.test == 0) {
+                    const std::vector<double> f = resample(to_curve(run_bending(L.specimen, mats[t.p], L.bending, seeds[t.s], L.run)), bend_grid);
+                    for (std::size_t i = 0; i < rb.size(); ++i) out[t.p](rb[i], t.s) = f[i];
+                } else if (t.test == 1) {
+                    const std::vector<double> f = resample(to_curve(run_compression(L.specimen, mats[t.p], L.compression, seeds[t.s], L.run)), comp_grid);
+                    for (std::size_t i = 0; i < rc.size(); ++i) out[t.p](rc[i], t.s) = f[i];
+                } else {
+                    out[t.p](rw[0], t.s) = run_cutting(L.specimen, mats[t.p], L.cutting, seeds[t.s], L.run).cutting_work;
+                }
+            } catch (const std::exception& e) {
+                failures[k] = std::string(t.test == 0 ? "bending" : t.test == 1 ? "compression" : "cutting") + " seed " +
+                              std::to_string(seeds[t.s]) + ": " + e.what();
+            }
+        }
+        std::string failure;
+        for (const std::string& f : failures)
+            if (!f.empty()) failure += (failure.empty() ? "" : "; ") + f;
+        if (!failure.empty()) throw std::runtime_error("simulation failed: " + failure);
+        return out;
+    };
+    return m;
+}
+
+void validate(const DiagnoseOptions& o) {
+    auto bad = [](const std::string& field, const std::string& rule, const std::string& got) {
+        throw std::invalid_argument("diagnosis." + field + " must " + rule + " (got " + got + ")");
+    };
+    if (o.seeds.empty()) bad("seeds", "hold at least one seed", "an empty list");
+    if (o.noise_members < 3) bad("noise_members", "be >= 3", std::to_string(o.noise_members));
+    if (!(o.alpha > 0 && o.alpha < 1)) bad("alpha", "lie in (0, 1)", fmt(o.alpha));
+    if (o.max_effects < 0) bad("max_effects", "be >= 0", std::to_string(o.max_effects));
+    if (o.refit_iterations < 1) bad("refit_iterations", "be >= 1", std::to_string(o.refit_iterations));
+    if (!(o.theta_step > 0 && o.theta_step < 1)) bad("theta_step", "lie in (0, 1)", fmt(o.theta_step));
+    if (!(o.noise_floor > 0 && o.noise_floor < 1)) bad("noise_floor", "lie in (0, 1)", fmt(o.noise_floor));
+    if (o.mc_draws < 100) bad("mc_draws", "be >= 100", std::to_string(o.mc_draws));
+    for (const std::string& c : o.candidates) {
+        try {
+            (void)effect_info(c);
+        } catch (const std::invalid_argument& e) {
+            bad("candidates", "name effects of the library", e.what());
+        }
+    }
+}
+
+nlohmann::json to_json(const DiagnoseOptions& o) {
+    return {{"seeds", o.seeds},
+            {"noise_members", o.noise_members},
+            {"noise_base_seed", o.noise_base_seed},
+            {"alpha", o.alpha},
+            {"candidates", o.candidates},
+            {"max_effects", o.max_effects},
+            {"refit_iterations", o.refit_iterations},
+            {"theta_step", o.theta_step},
+            {"polish", o.polish},
+            {"noise_floor", o.noise_floor},
+            {"mc_draws", o.mc_draws},
+            {"mc_seed", o.mc_seed}};
+}
+
+double FitState::total_error() const {
+    double s = 0;
+    for (const TestError& e : errors) s += e.error * e.error;
+    return errors.empty() ? 0.0 : std::sqrt(s / static_cast<double>(errors.size()));
+}
+
+Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda) {
+    const Eigen::Index p = samples.rows(), N = samples.cols();
+    if (N < 2) throw std::invalid_argument("shrunk_covariance: need at least 2 samples");
+    const Eigen::VectorXd mean = samples.rowwise().mean();
+    const Eigen::MatrixXd c = samples.colwise() - mean;
+    Eigen::VectorXd sd(p);
+    for (Eigen::Index i = 0; i < p; ++i) sd(i) = std::sqrt(c.row(i).squaredNorm() / static_cast<double>(N - 1));
+    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(p, N);  // standardised; rows without spread stay 0
+    for (Eigen::Index i = 0; i < p; ++i)
+        if (sd(i) > 0) x.row(i) = c.row(i) / sd(i);
+    const double n = static_cast<double>(N);
+    // Schaefer & Strimmer (2005), target D: r_ij = n/(n-1) wbar_ij, Var(r_ij) = n/(n-1)^3 sum_k (w_kij - wbar_ij)^2
+    double num = 0, den = 0;
+    Eigen::MatrixXd R = Eigen::MatrixXd::Identity(p, p);
+    for (Eigen::Index i = 0; i < p; ++i)
+        for (Eigen::Index j = i + 1; j < p; ++j) {
+            if (sd(i) == 0 || sd(j) == 0) continue;
+            double wbar = 0;
+            for (Eigen::Index k = 0; k < N; ++k) wbar += x(i, k) * x(j, k);
+            wbar /= n;
+            double v = 0;
+            for (Eigen::Index k = 0; k < N; ++k) {
+                const double d = x(i, k) * x(j, k) - wbar;
+                v += d * d;
+            }
+            const double r = n / (n - 1) * wbar;
+            R(i, j) = R(j, i) = r;
+            num += n / ((n - 1) * (n - 1) * (n - 1)) * v;
+            den += r * r;
+        }
+    lambda = den > 0 ? std::clamp(num / den, 0.0, 1.0) : 1.0;
+    Eigen::MatrixXd C(p, p);
+    for (Eigen::Index i = 0; i < p; ++i)
+        for (Eigen::Index j = 0; j < p; ++j) C(i, j) = (i == j ? 1.0 : (1 - lambda) * R(i, j)) * sd(i) * sd(j);
+    return C;
+}
+
+Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
+                                 double noise_floor) {
+    const Eigen::Index n = static_cast<Eigen::Index>(rows.size());
+    if (seed_cov.rows() != n || seed_cov.cols() != n)
+        throw std::invalid_argument("noise_covariance: covariance size does not match the rows");
+    std::map<std::string, double> peak;
+    for (std::size_t i = 0; i < rows.size(); ++i) peak[rows.test[i]] = std::max(peak[rows.test[i]], std::abs(rows.measured[i]));
+    Eigen::MatrixXd S(n, n);
+    for (Eigen::Index i = 0; i < n; ++i)
+        for (Eigen::Index j = 0; j < n; ++j) {
+            // measured means over n_m specimens and model means over n_s seeds, with the model's correlations
+            const double f = 1.0 / n_seeds + 1.0 / std::sqrt(rows.n_measured[i] * rows.n_measured[j]);
+            S(i, j) = seed_cov(i, j) * f;
+        }
+    for (Eigen::Index i = 0; i < n; ++i) {
+        const double nm = rows.n_measured[i];
+        const double excess = rows.measured_sd[i] * rows.measured_sd[i] / nm - seed_cov(i, i) / nm;
+        const double fl = noise_floor * std::max(peak[rows.test[i]], 1e-300);
+        S(i, i) += std::max(0.0, excess) + fl * fl;
+    }
+    return S;
+}
+
+std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,
+                                             const Eigen::MatrixXd& J, const Eigen::MatrixXd& S,
+                                             const std::vector<EffectInfo>& effects, std::uint64_t mc_seed,
+                                             int mc_draws) {
+    const Eigen::LLT<Eigen::MatrixXd> llt(sigma);
+    if (llt.info() != Eigen::Success) throw std::runtime_error("score_candidates: the noise covariance is not positive definite");
+    const Eigen::VectorXd z = llt.matrixL().solve(r);
+    Eigen::MatrixXd Q;
+    if (J.cols() > 0) {
+        const Eigen::MatrixXd X = llt.matrixL().solve(J);
+        Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(X);
+        qr.setThreshold(1e-10);
+        const Eigen::Index rank = qr.rank();
+        const Eigen::MatrixXd Qfull = qr.householderQ();
+        Q = Qfull.leftCols(rank);
+    }
+    Eigen::VectorXd zt = z;  // the residual the fitted parameters cannot remove
+    if (Q.cols() > 0) zt -= Q * (Q.transpose() * z);
+    const double zt2 = zt.squaredNorm();
+    const double dof = static_cast<double>(z.size() - Q.cols() - 1);
+    std::vector<CandidateScore> out;
+    for (Eigen::Index j = 0; j < S.cols(); ++j) {
+        CandidateScore c;
+        c.effect = effects[j].name;
+        c.step = effects[j].step;
+        c.sensitivity.assign(S.col(j).data(), S.col(j).data() + S.rows());
+        const Eigen::VectorXd w = llt.matrixL().solve(S.col(j));
+        Eigen::VectorXd wt = w;
+        if (Q.cols() > 0) wt -= Q * (Q.transpose() * w);
+        const double nw = w.norm(), nwt = wt.norm();
+        c.unabsorbed = nw > 0 ? nwt / nw : 0.0;
+        if (nwt > 1e-12 * std::max(1.0, nw) && c.unabsorbed > 1e-6) {
+            c.z = wt.dot(z) / nwt;
+            c.lm = c.z * c.z;
+            // the noise level from the data: what is left after the fitted directions and the candidate
+            c.dispersion = dof > 0 ? std::max(1e-12, (zt2 - c.lm) / dof) : 1.0;
+            c.t = c.z / std::sqrt(c.dispersion);
+            c.p = effects[j].one_sided() ? gsl_cdf_tdist_Q(c.t, dof) : 2.0 * gsl_cdf_tdist_Q(std::abs(c.t), dof);
+            c.gamma_linear = wt.dot(z) / (nwt * nwt);
+        }
+        out.push_back(std::move(c));
+    }
+    // Family-wise adjustment by the distribution of the smallest p under "no effect": the scores are
+    // jointly normal with correlations w~_i.w~_j/(|w~_i||w~_j|); simulated with a seeded generator.
+    const Eigen::Index m = static_cast<Eigen::Index>(out.size());
+    Eigen::MatrixXd Wn = Eigen::MatrixXd::Zero(r.size(), m);
+    for (Eigen::Index j = 0; j < m; ++j) {
+        Eigen::VectorXd wt = llt.matrixL().solve(S.col(j));
+        if (Q.cols() > 0) wt -= Q * (Q.transpose() * wt);
+        if (out[j].lm > 0 || out[j].z != 0) Wn.col(j) = wt.normalized();
+    }
+    const Eigen::MatrixXd Rz = Wn.transpose() * Wn;
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Rz);
+    const Eigen::MatrixXd A = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+    gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, static_cast<unsigned long>(mc_seed));
+    std::vector<double> min_p(static_cast<std::size_t>(mc_draws));
+    Eigen::VectorXd u(m);
+    for (int d = 0; d < mc_draws; ++d) {
+        for (Eigen::Index j = 0; j < m; ++j) u(j) = gsl_ran_gaussian_ziggurat(rng, 1.0);
+        const Eigen::VectorXd zz = A * u;
+        double mp = 1;
+        for (Eigen::Index j = 0; j < m; ++j) {
+            if (Wn.col(j).squaredNorm() == 0) continue;
+            const double pj = effects[j].one_sided() ? gsl_cdf_ugaussian_Q(zz(j)) : 2.0 * gsl_cdf_ugaussian_Q(std::abs(zz(j)));  // dof >> 1: t ~ normal
+            mp = std::min(mp, pj);
+        }
+        min_p[static_cast<std::size_t>(d)] = mp;
+    }
+    gsl_rng_free(rng);
+    std::sort(min_p.begin(), min_p.end());
+    for (CandidateScore& c : out) {
+        const auto below = std::upper_bound(min_p.begin(), min_p.end(), c.p) - min_p.begin();
+        c.p_adjusted = std::min(1.0, (static_cast<double>(below) + 1.0) / (static_cast<double>(mc_draws) + 1.0));
+        if (c.p >= 1.0) c.p_adjusted = 1.0;
+    }
+    std::vector<std::size_t> order(out.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+        if (out[a].p != out[b].p) return out[a].p < out[b].p;
+        return out[a].lm > out[b].lm;
+    });
+    std::vector<CandidateScore> ranked;
+    for (std::size_t i = 0; i < order.size(); ++i) {
+        ranked.push_back(out[order[i]]);
+        ranked.back().rank = static_cast<int>(i) + 1;
+    }
+    return ranked;
+}
+
+namespace {
+
+struct Context {
+    const DiagnosisModel& model;
+    const OutputRows& rows;
+    const DiagnoseOptions& opt;
+    Eigen::MatrixXd sigma;
+    Eigen::LLT<Eigen::MatrixXd> llt;
+    Eigen::VectorXd ym;
+    std::map<std::vector<double>, Eigen::MatrixXd> cache;  // full point key -> per-seed outputs
+    int evaluations = 0;
+    std::function<void(const std::string&)> progress;
+
+    void say(const std::string& s) const {
+        if (progress) progress(s);
+    }
+
+    static std::vector<double> key(const ModelPoint& p) {
+        std::vector<double> k = p.theta;
+        const std::vector<EffectInfo>& lib = effect_library();
+        for (const auto& [name, g] : p.effects) {
+            const auto it = std::find_if(lib.begin(), lib.end(), [&](const EffectInfo& e) { return e.name == name; });
+            k.push_back(static_cast<double>(1000 + (it - lib.begin())));  // tags the effect
+            k.push_back(g);
+        }
+        return k;
+    }
+
+    ModelPoint clamp(ModelPoint p) const {
+        for (std::size_t i = 0; i < p.theta.size(); ++i)
+            p.theta[i] = std::clamp(p.theta[i], model.theta_lower[i], model.theta_upper[i]);
+        for (auto& [name, g] : p.effects) {
+            const EffectInfo& e = effect_info(name);
+            g = std::clamp(g, e.lower, e.upper);
+        }
+        return p;
+    }
+
+    /// Per-seed outputs of each point (cached); runs the missing ones as one batch.
+    std::vector<Eigen::MatrixXd> run(std::vector<ModelPoint> points) {
+        for (ModelPoint& p : points) p = clamp(p);
+        std::vector<ModelPoint> todo;
+        std::vector<std::vector<double>> keys;
+        for (const ModelPoint& p : points) {
+            const std::vector<double> k = key(p);
+            if (!cache.count(k) && std::find(keys.begin(), keys.end(), k) == keys.end()) {
+                todo.push_back(p);
+                keys.push_back(k);
+            }
+        }
+        if (!todo.empty()) {
+            const std::vector<Eigen::MatrixXd> res = model.run(todo, opt.seeds);
+            for (std::size_t i = 0; i < todo.size(); ++i) cache[keys[i]] = res[i];
+            evaluations += static_cast<int>(todo.size());
+        }
+        std::vector<Eigen::MatrixXd> out;
+        for (const ModelPoint& p : points) out.push_back(cache.at(key(p)));
+        return out;
+    }
+
+    Eigen::VectorXd whiten(const Eigen::VectorXd& v) const { return llt.matrixL().solve(v); }
+
+    FitState state(const ModelPoint& p_in, const std::vector<double>& gamma_se) {
+        const ModelPoint p = clamp(p_in);
+        const Eigen::MatrixXd Y = run({p})[0];
+        FitState s;
+        s.theta = p.theta;
+        for (const auto& [name, g] : p.effects) {
+            s.effects.push_back(name);
+            s.gamma.push_back(g);
+        }
+        s.gamma_se = gamma_se;
+        s.gamma_se.resize(s.gamma.size(), 0.0);
+        const Eigen::Index n = Y.rows(), ns = Y.cols();
+        const Eigen::VectorXd mean = Y.rowwise().mean();
+        const Eigen::VectorXd r = ym - mean;
+        const Eigen::VectorXd z = whiten(r);
+        s.mean.assign(mean.data(), mean.data() + n);
+        s.residual.assign(r.data(), r.data() + n);
+        s.whitened.assign(z.data(), z.data() + n);
+        for (Eigen::Index i = 0; i < n; ++i) {
+            // seed part of Sigma_ii is C_ii (1/n_s + 1/n_m): recover C_ii/n_s from it is not possible once
+            // the measured part is mixed in; use the seed spread of these runs instead
+            double v = 0;
+            if (ns > 1) v = (Y.row(i).array() - mean(i)).square().sum() / static_cast<double>(ns - 1) / static_cast<double>(ns);
+            s.mean_se.push_back(std::sqrt(v));
+        }
+        s.chi2 = z.squaredNorm();
+        s.n = static_cast<int>(n);
+        s.k = static_cast<int>(p.theta.size() + p.effects.size());
+        // Gaussian information criteria with Sigma known up to a scale (profiled): n ln(chi2/n) + penalty
+        s.bic = s.n * std::log(std::max(s.chi2, 1e-300) / s.n) + s.k * std::log(static_cast<double>(s.n));
+        s.aic = s.n * std::log(std::max(s.chi2, 1e-300) / s.n) + 2.0 * s.k;
+        for (const std::string t : {"bending", "compression", "cutting"}) {
+            const std::vector<std::size_t> idx = rows.rows_of(t);
+            if (idx.empty()) continue;
+            auto error_of = [&](const Eigen::VectorXd& m) {
+                if (t == "cutting") {
+                    const double sd = rows.measured_sd[idx[0]];
+                    return std::abs(m(idx[0]) - ym(idx[0])) / (sd > 0 ? sd : std::max(std::abs(ym(idx[0])), 1e-300));
+                }
+                double peak = 0, ss = 0;
+                for (std::size_t i : idx) peak = std::max(peak, std::abs(ym(i))), ss += (m(i) - ym(i)) * (m(i) - ym(i));
+                return std::sqrt(ss / static_cast<double>(idx.size())) / std::max(peak, 1e-300);
+            };
+            TestError e;
+            e.test = t;
+            e.points = static_cast<int>(idx.size());
+            e.error = error_of(mean);
+            if (ns > 1) {  // jackknife over the seeds
+                std::vector<double> loo;
+                for (Eigen::Index k = 0; k < ns; ++k) loo.push_back(error_of((mean * ns - Y.col(k)) / static_cast<double>(ns - 1)));
+                double lm = 0;
+                for (double v : loo) lm += v;
+                lm /= static_cast<double>(ns);
+                double ss = 0;
+                for (double v : loo) ss += (v - lm) * (v - lm);
+                e.error_se = std::sqrt(static_cast<double>(ns - 1) / static_cast<double>(ns) * ss);
+            }
+            // chi2 of the block
+            const Eigen::Index m = static_cast<Eigen::Index>(idx.size());
+            Eigen::MatrixXd B(m, m);
+            Eigen::VectorXd rb(m);
+            for (Eigen::Index a = 0; a < m; ++a) {
+                rb(a) = r(static_cast<Eigen::Index>(idx[a]));
+                for (Eigen::Index b = 0; b < m; ++b) B(a, b) = sigma(static_cast<Eigen::Index>(idx[a]), static_cast<Eigen::Index>(idx[b]));
+            }
+            e.chi2 = rb.dot(B.llt().solve(rb));
+            s.errors.push_back(e);
+            std::vector<double> x, meas, sim, sig;
+            std::vector<int> br;
+            for (std::size_t i : idx) {
+                x.push_back(rows.x[i]);
+                meas.push_back(ym(static_cast<Eigen::Index>(i)));
+                sim.push_back(mean(static_cast<Eigen::Index>(i)));
+                sig.push_back(std::sqrt(sigma(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(i))));
+                br.push_back(rows.branch[i]);
+            }
+            s.residual_stats.push_back(residual_stats(t, x, meas, sim, sig, br, opt.alpha));
+        }
+        return s;
+    }
+
+    // ---- Levenberg-Marquardt refit (GSL multifit_nlinear) ----
+    struct Fit {
+        Context* ctx;
+        std::vector<std::string> effects;
+        std::size_t nt;
+        ModelPoint point(const gsl_vector* q) const {
+            ModelPoint p;
+            for (std::size_t i = 0; i < nt; ++i) p.theta.push_back(gsl_vector_get(q, i));
+            for (std::size_t j = 0; j < effects.size(); ++j)
+                p.effects.emplace_back(effects[j], gsl_vector_get(q, nt + j) * effect_info(effects[j]).step);
+            return p;
+        }
+    };
+    static void residual_into(Context& c, const Eigen::MatrixXd& Y, gsl_vector* f) {
+        const Eigen::VectorXd z = c.whiten(Y.rowwise().mean() - c.ym);
+        for (Eigen::Index i = 0; i < z.size(); ++i) gsl_vector_set(f, static_cast<std::size_t>(i), z(i));
+    }
+    static int f_cb(const gsl_vector* q, void* data, gsl_vector* f) {
+        Fit& fit = *static_cast<Fit*>(data);
+        try {
+            residual_into(*fit.ctx, fit.ctx->run({fit.point(q)})[0], f);
+        } catch (const std::runtime_error& e) {  // a blown-up trial point: a large residual, the step is rejected
+            fit.ctx->say(std::string("  trial point failed (rejected): ") + e.what());
+            for (std::size_t i = 0; i < f->size; ++i) gsl_vector_set(f, i, 1e6);
+        }
+        return GSL_SUCCESS;
+    }
+    static int df_cb(const gsl_vector* q, void* data, gsl_matrix* J) {
+        Fit& fit = *static_cast<Fit*>(data);
+        Context& c = *fit.ctx;
+        const std::size_t k = q->size;
+        std::vector<ModelPoint> pts{fit.point(q)};
+        std::vector<double> h(k);
+        for (std::size_t i = 0; i < k; ++i) {
+            gsl_vector* qq = gsl_vector_alloc(k);
+            gsl_vector_memcpy(qq, q);
+            double step = i < fit.nt ? c.opt.theta_step : 1.0;
+            const double v = gsl_vector_get(q, i);
+            if (i < fit.nt) {
+                if (v + step > c.model.theta_upper[i]) step = -step;
+            } else {
+                const EffectInfo& e = effect_info(fit.effects[i - fit.nt]);
+                if ((v + step) * e.step > e.upper) step = -step;
+            }
+            gsl_vector_set(qq, i, v + step);
+            pts.push_back(fit.point(qq));
+            h[i] = step;
+            gsl_vector_free(qq);
+        }
+        std::vector<Eigen::MatrixXd> Y;
+        try {
+            Y = c.run(pts);
+        } catch (const std::runtime_error& e) {
+            c.say(std::string("  Jacobian point failed: ") + e.what());
+            return GSL_EBADFUNC;
+        }
+        const Eigen::VectorXd z0 = c.whiten(Y[0].rowwise().mean() - c.ym);
+        for (std::size_t i = 0; i < k; ++i) {
+            const Eigen::VectorXd zi = c.whiten(Y[i + 1].rowwise().mean() - c.ym);
+            for (Eigen::Index r = 0; r < zi.size(); ++r) gsl_matrix_set(J, static_cast<std::size_t>(r), i, (zi(r) - z0(r)) / h[i]);
+        }
+        return GSL_SUCCESS;
+    }
+
+    /// Refit theta and the gammas of `start` by Levenberg-Marquardt; returns the state at the optimum.
+    FitState refit(const ModelPoint& start_in) {
+        const ModelPoint start = clamp(start_in);
+        const std::size_t nt = start.theta.size(), ne = start.effects.size(), k = nt + ne, n = rows.size();
+        Fit fit{this, {}, nt};
+        for (const auto& [name, g] : start.effects) fit.effects.push_back(name);
+        if (n < k) throw std::runtime_error("diagnose: fewer data rows than parameters to fit");
+        gsl_multifit_nlinear_fdf fdf;
+        fdf.f = f_cb;
+        fdf.df = df_cb;
+        fdf.fvv = nullptr;
+        fdf.n = n;
+        fdf.p = k;
+        fdf.params = &fit;
+        gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
+        gsl_multifit_nlinear_workspace* w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, n, k);
+        gsl_vector* q0 = gsl_vector_alloc(k);
+        for (std::size_t i = 0; i < nt; ++i) gsl_vector_set(q0, i, start.theta[i]);
+        for (std::size_t j = 0; j < ne; ++j) gsl_vector_set(q0, nt + j, start.effects[j].second / effect_info(start.effects[j].first).step);
+        gsl_multifit_nlinear_init(q0, &fdf, w);
+        int info = 0;
+        const int status = gsl_multifit_nlinear_driver(static_cast<std::size_t>(opt.refit_iterations), 1e-3, 1e-8, 1e-6,
+                                                       nullptr, nullptr, &info, w);
+        if (status != GSL_SUCCESS && status != GSL_EMAXITER && status != GSL_ENOPROG)
+            say(std::string("  refit stopped: ") + gsl_strerror(status));
+        const gsl_vector* q = gsl_multifit_nlinear_position(w);
+        const ModelPoint best = clamp(fit.point(q));
+        // uncertainty from the last Jacobian
+        gsl_matrix* covar = gsl_matrix_alloc(k, k);
+        gsl_multifit_nlinear_covar(gsl_multifit_nlinear_jac(w), 0.0, covar);
+        std::vector<double> gse;
+        FitState s0 = state(best, {});
+        const double scale = s0.n > static_cast<int>(k) ? std::max(1.0, std::sqrt(s0.chi2 / (s0.n - static_cast<double>(k)))) : 1.0;
+        for (std::size_t j = 0; j < ne; ++j)
+            gse.push_back(std::sqrt(std::max(0.0, gsl_matrix_get(covar, nt + j, nt + j))) * effect_info(fit.effects[j]).step * scale);
+        s0.gamma_se = gse;
+        gsl_matrix_free(covar);
+        gsl_vector_free(q0);
+        gsl_multifit_nlinear_free(w);
+        return s0;
+    }
+};
+
+ModelPoint point_of(const FitState& s) {
+    ModelPoint p;
+    p.theta = s.theta;
+    for (std::size_t j = 0; j < s.effects.size(); ++j) p.effects.emplace_back(s.effects[j], s.gamma[j]);
+    return p;
+}
+
+}  // namespace
+
+Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const std::vector<double>& theta0,
+                   const DiagnoseOptions& opt, const std::function<void(const std::string&)>& progress) {
+    validate(opt);
+    struct HandlerGuard {  // GSL's default handler aborts; report through return codes instead
+        gsl_error_handler_t* old = gsl_set_error_handler_off();
+        ~HandlerGuard() { gsl_set_error_handler(old); }
+    } guard;
+    const auto t0 = std::chrono::steady_clock::now();
+    if (theta0.size() != model.theta_names.size())
+        throw std::invalid_argument("diagnose: theta0 has " + std::to_string(theta0.size()) + " entries, the model " +
+                                    std::to_string(model.theta_names.size()));
+    Diagnosis d;
+    d.rows = rows;
+    d.options = opt;
+    std::vector<EffectInfo> pool;
+    if (opt.candidates.empty())
+        pool = effect_library();
+    else
+        for (const std::string& c : opt.candidates) pool.push_back(effect_info(c));
+
+    Context ctx{model, rows, opt, {}, {}, {}, {}, 0, progress};
+    ctx.ym = Eigen::Map<const Eigen::VectorXd>(rows.measured.data(), static_cast<Eigen::Index>(rows.size()));
+
+    // 1. noise: the model's seed covariance at the starting point from a separate ensemble
+    for (int k = 0; k < opt.noise_members; ++k) d.noise_seeds.push_back(derive_seed(opt.noise_base_seed, static_cast<std::uint64_t>(k), kNoiseTag));
+    ctx.say("noise ensemble: " + std::to_string(opt.noise_members) + " seeds at the calibrated point");
+    const Eigen::MatrixXd noise = model.run({ModelPoint{theta0, {}}}, d.noise_seeds)[0];
+    ctx.evaluations += 1;
+    const Eigen::MatrixXd C = shrunk_covariance(noise, d.shrinkage);
+    d.sigma = noise_covariance(rows, C, static_cast<int>(opt.seeds.size()), opt.noise_floor);
+    ctx.sigma = d.sigma;
+    ctx.llt.compute(d.sigma);
+    if (ctx.llt.info() != Eigen::Success) throw std::runtime_error("diagnose: the noise covariance is not positive definite");
+
+    // 2. the base model at its best (chi2) strengths
+    ctx.say("base model: " + std::string(opt.polish ? "refitting the strengths on chi2" : "at the given strengths"));
+    FitState current = opt.polish ? ctx.refit(ModelPoint{theta0, {}}) : ctx.state(ModelPoint{theta0, {}}, {});
+    d.initial = current;
+    ctx.say("  chi2 " + fmt(current.chi2) + " over " + std::to_string(current.n) + " rows, error " + fmt(current.total_error()));
+
+    // 3. rounds of screening and confirmation
+    std::vector<EffectInfo> remaining = pool;
+    for (int round = 0; round < opt.max_effects && !remaining.empty(); ++round) {
+        DiagnosisRound R;
+        R.before = current;
+        const ModelPoint base = point_of(current);
+        std::vector<ModelPoint> pts{base};
+        const std::size_t nt = base.theta.size();
+        for (std::size_t i = 0; i < nt; ++i) {
+            ModelPoint p = base;
+            p.theta[i] += (p.theta[i] + opt.theta_step > model.theta_upper[i] ? -1 : 1) * opt.theta_step;
+            pts.push_back(p);
+        }
+        for (const EffectInfo& e : remaining) {
+            ModelPoint p = base;
+            p.effects.emplace_back(e.name, e.step);
+            pts.push_back(p);
+        }
+        ctx.say("round " + std::to_string(round + 1) + ": screening " + std::to_string(remaining.size()) + " effects (" +
+                std::to_string(pts.size()) + " model points)");
+        const std::vector<Eigen::MatrixXd> Y = ctx.run(pts);
+        const Eigen::VectorXd m0 = Y[0].rowwise().mean();
+        const Eigen::Index n = m0.size();
+        Eigen::MatrixXd J(n, static_cast<Eigen::Index>(nt)), S(n, static_cast<Eigen::Index>(remaining.size()));
+        for (std::size_t i = 0; i < nt; ++i) J.col(static_cast<Eigen::Index>(i)) = (Y[1 + i].rowwise().mean() - m0) / (pts[1 + i].theta[i] - base.theta[i]);
+        // effects active in the model are fitted parameters too: their directions are projected out as well
+        for (std::size_t j = 0; j < remaining.size(); ++j)
+            S.col(static_cast<Eigen::Index>(j)) = (Y[1 + nt + j].rowwise().mean() - m0) / remaining[j].step;
+        Eigen::MatrixXd Jall = J;
+        if (!base.effects.empty()) {
+            std::vector<ModelPoint> gp;
+            for (std::size_t j = 0; j < base.effects.size(); ++j) {
+                ModelPoint p = base;
+                const EffectInfo& e = effect_info(p.effects[j].first);
+                p.effects[j].second += (p.effects[j].second + e.step > e.upper ? -1 : 1) * e.step;
+                gp.push_back(p);
+            }
+            const std::vector<Eigen::MatrixXd> G = ctx.run(gp);
+            Jall.conservativeResize(n, static_cast<Eigen::Index>(nt + gp.size()));
+            for (std::size_t j = 0; j < gp.size(); ++j)
+                Jall.col(static_cast<Eigen::Index>(nt + j)) = (G[j].rowwise().mean() - m0) / (gp[j].effects[j].second - base.effects[j].second);
+        }
+        R.candidates = score_candidates(d.sigma, ctx.ym - m0, Jall, S, remaining, derive_seed(opt.mc_seed, static_cast<std::uint64_t>(round)), opt.mc_draws);
+        for (const CandidateScore& c : R.candidates)
+            ctx.say("  " + std::to_string(c.rank) + ". " + c.effect + "  t " + fmt(c.t, 3) + "  p " + fmt(c.p, 3) +
+                    "  p_adj " + fmt(c.p_adjusted, 3) + "  unabsorbed " + fmt(c.unabsorbed, 2));
+        const CandidateScore& top = R.candidates.front();
+        if (!(top.p_adjusted < opt.alpha)) {
+            ctx.say("  nothing significant at alpha " + fmt(opt.alpha));
+            d.rounds.push_back(std::move(R));
+            break;
+        }
+        R.chosen = top.effect;
+        const EffectInfo& info = effect_info(top.effect);
+        double g0 = std::clamp(top.gamma_linear, info.lower, info.upper);
+        if (info.one_sided() && g0 < 0.5 * info.step) g0 = 0.5 * info.step;
+        ModelPoint start = base;
+        start.effects.emplace_back(top.effect, g0);
+        ctx.say("  refitting with " + top.effect + " from gamma " + fmt(g0) + " " + info.unit);
+        R.after = ctx.refit(start);
+        R.delta_bic = R.after.bic - R.before.bic;
+        R.delta_aic = R.after.aic - R.before.aic;
+        R.confirmed = R.delta_bic < 0;
+        ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
+                info.unit + ", chi2 " + fmt(R.before.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
+                (R.confirmed ? " (confirmed)" : " (not confirmed)"));
+        const bool confirmed = R.confirmed;
+        if (confirmed) {
+            current = R.after;
+            d.found.push_back(top.effect);
+            remaining.erase(std::remove_if(remaining.begin(), remaining.end(), [&](const EffectInfo& e) { return e.name == top.effect; }),
+                            remaining.end());
+        }
+        d.rounds.push_back(std::move(R));
+        if (!confirmed) break;
+    }
+    d.final = current;
+    if (d.found.empty()) {
+        d.conclusion = "no effect found";
+    } else {
+        d.conclusion = "found:";
+        for (std::size_t j = 0; j < d.final.effects.size(); ++j)
+            d.conclusion += (j ? ", " : " ") + d.final.effects[j] + " = " + fmt(d.final.gamma[j]) + " +- " +
+                            fmt(d.final.gamma_se[j]) + " " + effect_info(d.final.effects[j]).unit;
+    }
+    d.evaluations = ctx.evaluations;
+    d.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ctx.say(d.conclusion);
+    return d;
+}
+
+namespace {
+nlohmann::json state_json(const FitState& s, const std::vector<std::string>& theta_names) {
+    nlohmann::json th = nlohmann::json::object();
+    for (std::size_t i = 0; i < s.theta.size(); ++i) {
+        th[i < theta_names.size() ? theta_names[i] : "theta" + std::to_string(i)] = s.theta[i];
+    }
+    nlohmann::json eff = nlohmann::json::array();
+    for (std::size_t j = 0; j < s.effects.size(); ++j)
+        eff.push_back({{"effect", s.effects[j]}, {"gamma", s.gamma[j]}, {"gamma_se", s.gamma_se[j]}, {"unit", effect_info(s.effects[j]).unit}});
+    nlohmann::json errs = nlohmann::json::object();
+    for (const TestError& e : s.errors)
+        errs[e.test] = {{"error", e.error}, {"error_se", e.error_se}, {"chi2", e.chi2}, {"points", e.points},
+                        {"metric", e.test == "cutting" ? "|mean - measured| / measured sd" : "NRMSE of the seed-mean curve"}};
+    nlohmann::json res = nlohmann::json::object();
+    for (const ResidualStats& r : s.residual_stats) {
+        nlohmann::json regions = nlohmann::json::array();
+        for (const ResidualRegion& g : r.regions)
+            regions.push_back({{"name", g.name}, {"points", g.points}, {"rms_whitened", g.rms_whitened}, {"mean_whitened", g.mean_whitened}});
+        res[r.test] = {{"chi2_pointwise", r.chi2},      {"chi2_pointwise_p", r.chi2_p}, {"lag1_autocorrelation", r.lag1_autocorrelation},
+                       {"ljung_box_q", r.ljung_box_q},  {"ljung_box_p", r.ljung_box_p}, {"ljung_box_lags", r.ljung_box_lags},
+                       {"runs", r.runs},                {"runs_z", r.runs_z},           {"runs_p", r.runs_p},
+                       {"structured", r.structured},    {"regions", regions}};
+    }
+    std::vector<double> strengths;
+    for (double t : s.theta) strengths.push_back(std::exp(t));
+    return {{"theta", th},         {"parameters", strengths}, {"effects", eff},   {"chi2", s.chi2},
+            {"rows", s.n},         {"fitted_parameters", s.k}, {"bic", s.bic},     {"aic", s.aic},
+            {"errors", errs},      {"total_error", s.total_error()}, {"residual", res}, {"model_mean", s.mean},
+            {"model_mean_se", s.mean_se}, {"whitened_residual", s.whitened}};
+}
+}  // namespace
+
+nlohmann::json to_json(const Diagnosis& d) {
+    const std::vector<std::string> names{"log_S_C", "log_S_T", "log_S_S", "log_E"};
+    nlohmann::json rounds = nlohmann::json::array();
+    for (const DiagnosisRound& r : d.rounds) {
+        nlohmann::json cands = nlohmann::json::array();
+        for (const CandidateScore& c : r.candidates)
+            cands.push_back({{"effect", c.effect}, {"rank", c.rank},       {"score_z", c.z}, {"score_t", c.t},
+                             {"dispersion", c.dispersion},
+                             {"lm", c.lm},         {"p", c.p},             {"p_adjusted", c.p_adjusted},
+                             {"unabsorbed", c.unabsorbed}, {"gamma_linear", c.gamma_linear}, {"step", c.step},
+                             {"unit", effect_info(c.effect).unit}, {"one_sided", effect_info(c.effect).one_sided()},
+                             {"sensitivity", c.sensitivity}});
+        nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen}};
+        if (!r.chosen.empty()) {
+            jr["after"] = state_json(r.after, names);
+            jr["delta_bic"] = r.delta_bic;
+            jr["delta_aic"] = r.delta_aic;
+            jr["confirmed"] = r.confirmed;
+        }
+        rounds.push_back(jr);
+    }
+    nlohmann::json rows = {{"test", d.rows.test},       {"x", d.rows.x},
+                           {"branch", d.rows.branch},   {"measured", d.rows.measured},
+                           {"measured_sd", d.rows.measured_sd}, {"n_measured", d.rows.n_measured}};
+    std::vector<double> sig;
+    for (Eigen::Index i = 0; i < d.sigma.rows(); ++i) sig.push_back(std::sqrt(d.sigma(i, i)));
+    rows["sigma"] = sig;
+    nlohmann::json lib = nlohmann::json::array();
+    for (const EffectInfo& e : effect_library())
+        lib.push_back({{"effect", e.name}, {"unit", e.unit}, {"phenomenon", e.phenomenon}, {"acts_on", e.acts_on},
+                       {"signature", e.signature}, {"step", e.step}, {"lower", e.lower}, {"upper", e.upper}});
+    return {{"options", to_json(d.options)},
+            {"noise", {{"seeds", d.noise_seeds}, {"shrinkage", d.shrinkage},
+                       {"model", "Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)"}}},
+            {"rows", rows},
+            {"initial", state_json(d.initial, names)},
+            {"rounds", rounds},
+            {"final", state_json(d.final, names)},
+            {"found", d.found},
+            {"conclusion", d.conclusion},
+            {"evaluations", d.evaluations},
+            {"wall_seconds", d.wall_seconds},
+            {"effect_library", lib}};
+}
+
+}  // namespace stalk

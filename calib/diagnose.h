@@ -1,0 +1,197 @@
+// Closing the loop (issue 6): find the residual of a calibrated model against measured data, trace
+// it to an effect of the library (calib/effects.h) the model lacks, add it, refit, and report the
+// error before and after.
+//
+// Outputs y: the rows of the measured data, in order: bending curve points, compression curve points
+// (loading then unloading), the cutting work. y_m measured; ybar(q) the model's seed-mean over the
+// common seeds S (n_s seeds) at parameters q = (theta = log strengths [, log E], gamma of the active
+// effects).
+//
+// Noise. The residual r = y_m - ybar(q) has covariance
+//     Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)
+//   C     the model's seed-to-seed covariance of y, estimated from a separate ensemble of
+//         `noise_members` seeds at the starting point and shrunk towards its diagonal with the
+//         Schaefer-Strimmer intensity (N seeds << rows); the model's scatter stands for the
+//         specimen-to-specimen scatter, of the model's mean (n_s seeds) and of the measured mean
+//         (n_m specimens, set.json's n_specimens, 1 if absent);
+//   sd_m  the measured per-point standard deviation across specimens (curve column *_sd, cutting sd):
+//         the measured mean's pointwise variance is sd_m^2/n_m; the part the model's scatter does not
+//         explain is taken as independent measurement error;
+//   floor noise_floor x the largest |y_m| of the test (keeps Sigma positive definite).
+// Whitening: Sigma = L L^T, z = L^-1 r; chi2 = z^T z. Per test: the same with that test's block.
+//
+// Screening (score / Lagrange-multiplier test at gamma_j = 0, one perturbed run per effect with the
+// common seeds): s_j = (ybar(q; gamma_j = h_j) - ybar(q)) / h_j, w_j = L^-1 s_j; the directions the
+// fitted parameters can absorb, X = L^-1 d ybar / d theta (forward differences, step theta_step), are
+// projected out: w~_j = (I - X (X^T X)^-1 X^T) w_j. Z_j = w~_j^T z / |w~_j| is N(0,1) under "no
+// effect" (given q minimises chi2) if Sigma is right; LM_j = Z_j^2. Sigma's shape comes from the
+// model's seed covariance but its scale may be off (the model's scatter is not the real scatter), so
+// the scale is estimated from the data: phi_j = (|z~|^2 - LM_j)/(n - p - 1), the residual left after
+// the fitted directions (p of them) and the candidate, and t_j = Z_j / sqrt(phi_j) ~ t(n - p - 1)
+// (a quasi-score test). p: one-sided Q_t(t_j) when only gamma > 0 is physical, else two-sided. The family of m candidates of a round is tested at level alpha: p_adj
+// is the probability under "no effect" that the smallest of the m p-values is at most p (the Z_j
+// are jointly normal with correlations w~_i.w~_j / |w~_i||w~_j|; mc_draws seeded draws). Unlike
+// Bonferroni this stays exact when candidates look alike. Rank: by p (ties: by LM).
+//
+// Confirmation: the best candidate with p_adj < alpha is added; theta and all active gammas are
+// refitted by Levenberg-Marquardt on z (GSL multifit_nlinear, trust region; forward-difference
+// Jacobian with the screening steps, evaluated as one parallel batch), starting from gamma's
+// one-step estimate w~^T z / w~^T w~. Information criteria with Sigma known up to its scale (the
+// scale profiled out): BIC = n ln(chi2/n) + k ln n, AIC = n ln(chi2/n) + 2k (k fitted parameters,
+// n rows). The effect is confirmed when BIC falls. Rounds repeat
+// while a significant candidate remains, up to max_effects; none significant: "no effect found".
+// Uncertainty of gamma: sqrt of the diagonal of (J^T J)^-1 at the refit's optimum, times
+// max(1, sqrt(chi2/(n-k))).
+//
+// Per-test errors (before/after): NRMSE of the seed-mean curve against the measured curve (RMS of
+// the difference over the rows / peak |measured|), for cutting |mean - measured| / measured sd; each
+// with a jackknife standard error over the common seeds.
+#pragma once
+
+#include "calib/calibration.h"
+#include "calib/effects.h"
+#include "calib/residual.h"
+
+#include <Eigen/Dense>
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace stalk {
+
+/// The rows of y (see the file comment).
+struct OutputRows {
+    std::vector<std::string> test;    ///< "bending", "compression", "cutting" per row
+    std::vector<double> x;            ///< abscissa (bending m, compression fraction of D, cutting 0)
+    std::vector<int> branch;          ///< 0 loading, 1 unloading
+    std::vector<double> measured;     ///< y_m
+    std::vector<double> measured_sd;  ///< sd_m across specimens (0 if the data give none)
+    std::vector<double> n_measured;   ///< n_m: specimens behind the measured mean (>= 1)
+    std::size_t size() const { return measured.size(); }
+    std::vector<std::size_t> rows_of(const std::string& t) const;
+    bool has(const std::string& t) const { return !rows_of(t).empty(); }
+};
+OutputRows output_rows(const MeasuredSet& meas);
+
+/// A point of parameter space: log parameters and the active effects with their sizes.
+struct ModelPoint {
+    std::vector<double> theta;
+    std::vector<std::pair<std::string, double>> effects;
+};
+
+/// The model as the diagnosis sees it: per-seed outputs (rows x seeds) for a batch of points.
+/// run() throws std::runtime_error if a simulation fails (the message says which and why).
+struct DiagnosisModel {
+    std::vector<std::string> theta_names;
+    std::vector<double> theta_lower, theta_upper;  ///< bounds of theta (log)
+    std::function<std::vector<Eigen::MatrixXd>(const std::vector<ModelPoint>&, const std::vector<std::uint64_t>&)> run;
+};
+
+/// The virtual laboratory as a DiagnosisModel: theta = log(S_C, S_T, S_S [, E]) at `cov`; all
+/// points x tests x seeds of a batch run in one OpenMP loop, each simulation single-threaded.
+DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
+                         const ParameterSpace& space);
+
+struct DiagnoseOptions {
+    std::vector<std::uint64_t> seeds{1, 2, 3};  ///< common seeds of model means and sensitivities
+    int noise_members = 12;                     ///< seeds of the covariance ensemble (>= 3)
+    std::uint64_t noise_base_seed = 7000;       ///< its seeds: derive_seed(noise_base_seed, k)
+    double alpha = 0.05;                        ///< family-wise significance level of a round
+    std::vector<std::string> candidates{"compliance", "seating", "bond_damping", "softening",
+                                        "pith", "tool_friction", "gravity"};  ///< effects screened (empty = all)
+    int max_effects = 2;                        ///< rounds at most
+    int refit_iterations = 6;                   ///< Levenberg-Marquardt iterations per refit
+    double theta_step = 0.05;                   ///< forward-difference step of theta (log) [-]
+    bool polish = true;                         ///< refit theta on chi2 before the first screening
+    double noise_floor = 1e-3;                  ///< sd floor, fraction of the test's largest |y_m|
+    int mc_draws = 20000;                       ///< draws of the family-wise adjustment
+    std::uint64_t mc_seed = 1;                  ///< its generator seed (round r uses derive_seed(mc_seed, r))
+};
+void validate(const DiagnoseOptions& o);
+nlohmann::json to_json(const DiagnoseOptions& o);
+
+struct TestError {
+    std::string test;
+    double error = 0;     ///< NRMSE (curves) or |mean - measured|/sd (cutting)
+    double error_se = 0;  ///< jackknife standard error over the common seeds
+    double chi2 = 0;      ///< with this test's block of Sigma
+    int points = 0;
+};
+
+/// The model at one parameter point, against the data.
+struct FitState {
+    std::vector<double> theta;
+    std::vector<std::string> effects;
+    std::vector<double> gamma, gamma_se;
+    std::vector<double> mean, mean_se;  ///< seed-mean per row and its standard error sqrt(C_ii/n_s)
+    std::vector<double> residual;       ///< y_m - mean
+    std::vector<double> whitened;       ///< z = L^-1 r
+    double chi2 = 0, bic = 0, aic = 0;
+    int n = 0, k = 0;
+    int evaluations = 0;                ///< model points run to reach this state
+    std::vector<TestError> errors;
+    std::vector<ResidualStats> residual_stats;  ///< per test, pointwise-whitened (sigma = sqrt(Sigma_ii))
+    double total_error() const;                 ///< RMS of the per-test errors
+};
+
+struct CandidateScore {
+    std::string effect;
+    double step = 0;
+    double z = 0, lm = 0;          ///< score against the nominal Sigma, and its square
+    double dispersion = 1, t = 0;  ///< noise scale estimated from the residual, t = z / sqrt(dispersion)
+    double p = 1, p_adjusted = 1;
+    int rank = 0;
+    double unabsorbed = 0;    ///< |w~| / |w|: the part of the signature the strengths cannot absorb
+    double gamma_linear = 0;  ///< one-step estimate of gamma [effect unit]
+    std::vector<double> sensitivity;  ///< d ybar / d gamma per row
+};
+
+struct DiagnosisRound {
+    FitState before;
+    std::vector<CandidateScore> candidates;  ///< in rank order
+    std::string chosen;                      ///< "" = nothing significant
+    bool confirmed = false;
+    double delta_bic = 0, delta_aic = 0;
+    FitState after;
+};
+
+struct Diagnosis {
+    OutputRows rows;
+    DiagnoseOptions options;
+    Eigen::MatrixXd sigma;     ///< noise covariance Sigma
+    double shrinkage = 0;      ///< Schaefer-Strimmer intensity of C
+    std::vector<std::uint64_t> noise_seeds;
+    FitState initial;          ///< at theta0 (after the polish if requested)
+    std::vector<DiagnosisRound> rounds;
+    FitState final;
+    std::vector<std::string> found;  ///< confirmed effects in order
+    std::string conclusion;          ///< "no effect found" or "found: a (gamma +- se), ..."
+    int evaluations = 0;             ///< model points run in all
+    double wall_seconds = 0;
+};
+
+/// Run the loop. theta0: the calibrated log parameters. progress (optional) gets a line per step.
+Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const std::vector<double>& theta0,
+                   const DiagnoseOptions& opt, const std::function<void(const std::string&)>& progress = {});
+
+nlohmann::json to_json(const Diagnosis& d);
+
+// Building blocks (tested on their own)
+/// Sample covariance of the columns of `samples` (rows x N) shrunk to its diagonal with the
+/// Schaefer-Strimmer intensity; returns the intensity in `lambda`.
+Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda);
+/// Sigma of the file comment.
+Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
+                                 double noise_floor);
+/// Score statistics of the candidate signatures S (rows x m, per unit gamma) against residual r,
+/// with the columns of J (rows x p) projected out, under covariance Sigma.
+std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,
+                                             const Eigen::MatrixXd& J, const Eigen::MatrixXd& S,
+                                             const std::vector<EffectInfo>& effects, std::uint64_t mc_seed = 1,
+                                             int mc_draws = 20000);
+
+}  // namespace stalk

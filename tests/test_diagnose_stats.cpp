@@ -1,0 +1,255 @@
+// The statistics of the residual loop (calib/diagnose.h) on a synthetic model with known truth:
+// an analytic "curve" of 40 points plus a scalar, three absorbable parameters, the seven library
+// effects with analytic signatures, seed-to-seed scatter that is correlated along the curve, and
+// measurement noise. Because everything is known, the tests check the method itself: calibrated
+// null distribution of the score, the family-wise false-alarm rate, recovery of a hidden effect and
+// of two effects, and that a signature the parameters can absorb is never blamed.
+#include "calib/diagnose.h"
+
+#include "core/seeding.h"
+
+#include <catch2/catch.hpp>
+#include <gsl/gsl_randist.h>
+#include <gsl/gsl_rng.h>
+
+#include <cmath>
+#include <map>
+
+using namespace stalk;
+
+namespace {
+
+constexpr int kPoints = 40;
+constexpr double kSeedSd = 0.8;  // amplitude of the seed-to-seed modes [force units]
+constexpr double kCutSd = 1.5;   // seed sd of the scalar
+
+double unit_normal(std::uint64_t key) {  // deterministic N(0,1) of a key (Box-Muller on two hashes)
+    const double u1 = (static_cast<double>(derive_seed(key, 1) >> 11) + 0.5) / 9007199254740992.0;
+    const double u2 = (static_cast<double>(derive_seed(key, 2) >> 11) + 0.5) / 9007199254740992.0;
+    return std::sqrt(-2 * std::log(u1)) * std::cos(2 * M_PI * u2);
+}
+
+double xk(int k) { return (k + 1.0) / kPoints; }
+
+/// Signature of effect `name` per screening step (force units) at row k (k = kPoints: the scalar).
+double signature(const std::string& name, int k) {
+    if (k == kPoints) return name == "softening" ? 1.0 : (name == "tool_friction" ? -0.5 : 0.0);
+    const double x = xk(k);
+    if (name == "compliance") return -2.0 * x * x * x;
+    if (name == "seating") return -1.5 * std::sin(3 * M_PI * x);
+    if (name == "bond_damping") return 2.0 * std::exp(-8 * x);
+    if (name == "softening") return x > 0.5 ? 4.0 * (x - 0.5) : 0.0;
+    if (name == "pith") return 1.0 * x;  // = a change of the first parameter: fully absorbable
+    if (name == "tool_friction") return 1.5 * std::cos(2 * M_PI * x);
+    if (name == "gravity") return 0.05;
+    return 0;
+}
+
+/// Model output at row k for parameters theta, effects, and specimen `seed`.
+double output(const std::vector<double>& theta, const std::vector<std::pair<std::string, double>>& effects,
+              std::uint64_t seed, int k) {
+    double y;
+    if (k == kPoints) {
+        y = std::exp(theta[2]) + kCutSd * unit_normal(derive_seed(seed, 99));
+    } else {
+        const double x = xk(k);
+        y = std::exp(theta[0]) * x - 0.5 * std::exp(theta[1]) * x * x;
+        // seed scatter: two smooth modes and a small rough part, correlated along the curve
+        y += kSeedSd * (unit_normal(derive_seed(seed, 1)) * std::sin(M_PI * x) + unit_normal(derive_seed(seed, 2)) * x) +
+             0.1 * unit_normal(derive_seed(seed, 10 + k));
+    }
+    for (const auto& [name, g] : effects) y += g / effect_info(name).step * signature(name, k);
+    return y;
+}
+
+DiagnosisModel synthetic_model() {
+    DiagnosisModel m;
+    m.theta_names = {"a", "b", "c"};
+    m.theta_lower = {std::log(1.0), std::log(1.0), std::log(1.0)};
+    m.theta_upper = {std::log(1e3), std::log(1e3), std::log(1e3)};
+    m.run = [](const std::vector<ModelPoint>& pts, const std::vector<std::uint64_t>& seeds) {
+        std::vector<Eigen::MatrixXd> out;
+        for (const ModelPoint& p : pts) {
+            Eigen::MatrixXd Y(kPoints + 1, static_cast<Eigen::Index>(seeds.size()));
+            for (std::size_t s = 0; s < seeds.size(); ++s)
+                for (int k = 0; k <= kPoints; ++k) Y(k, static_cast<Eigen::Index>(s)) = output(p.theta, p.effects, seeds[s], k);
+            out.push_back(Y);
+        }
+        return out;
+    };
+    return m;
+}
+
+const std::vector<double> kTruth{std::log(100.0), std::log(60.0), std::log(20.0)};
+
+/// Measured data: the mean of n_m specimens (seeds never used by the model) plus independent
+/// measurement noise sd_e, with the per-point sd the data file would state.
+OutputRows synthetic_data(const std::vector<std::pair<std::string, double>>& effects, std::uint64_t rep, int n_m = 5,
+                          double sd_e = 0.3) {
+    OutputRows rows;
+    gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, static_cast<unsigned long>(derive_seed(rep, 0xDA7A)));
+    for (int k = 0; k <= kPoints; ++k) {
+        double sum = 0;
+        for (int s = 0; s < n_m; ++s) sum += output(kTruth, effects, derive_seed(1000000 + rep, static_cast<std::uint64_t>(s)), k);
+        const bool cut = k == kPoints;
+        const double e = cut ? 0.0 : gsl_ran_gaussian(rng, sd_e);
+        rows.test.push_back(cut ? "cutting" : "bending");
+        rows.x.push_back(cut ? 0.0 : xk(k));
+        rows.branch.push_back(0);
+        rows.measured.push_back(sum / n_m + e);
+        // pointwise specimen variance of the model's scatter, plus n_m sd_e^2 (the mean's error is then exact)
+        const double x = xk(k);
+        const double var_seed = cut ? kCutSd * kCutSd
+                                    : kSeedSd * kSeedSd * (std::sin(M_PI * x) * std::sin(M_PI * x) + x * x) + 0.01;
+        rows.measured_sd.push_back(std::sqrt(var_seed + (cut ? 0.0 : n_m * sd_e * sd_e)));
+        rows.n_measured.push_back(n_m);
+    }
+    gsl_rng_free(rng);
+    return rows;
+}
+
+DiagnoseOptions fast_options() {
+    DiagnoseOptions o;
+    o.seeds = {1, 2, 3, 4};
+    o.noise_members = 16;
+    o.mc_draws = 4000;
+    return o;
+}
+
+const std::vector<double> kStart{std::log(90.0), std::log(66.0), std::log(18.0)};
+
+}  // namespace
+
+TEST_CASE("shrunk covariance recovers a known covariance and shrinks independent rows", "[diagnose]") {
+    gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 7);
+    const int N = 4000;
+    Eigen::MatrixXd X(3, N);
+    for (int k = 0; k < N; ++k) {
+        const double a = gsl_ran_gaussian(rng, 1), b = gsl_ran_gaussian(rng, 1);
+        X(0, k) = 2 * a;
+        X(1, k) = a + b;            // corr(0,1) = 1/sqrt(2)
+        X(2, k) = gsl_ran_gaussian(rng, 3);
+    }
+    double lambda = -1;
+    const Eigen::MatrixXd C = shrunk_covariance(X, lambda);
+    // sampling error of a variance with N = 4000: sqrt(2/N) = 2.2 %; allow 4 sd
+    CHECK(C(0, 0) == Approx(4.0).epsilon(0.09));
+    CHECK(C(1, 1) == Approx(2.0).epsilon(0.09));
+    CHECK(C(2, 2) == Approx(9.0).epsilon(0.09));
+    CHECK(C(0, 1) == Approx(2.0).epsilon(0.1));  // cov = 2; shrinkage is tiny when a correlation is strong
+    CHECK(lambda >= 0.0);
+    CHECK(lambda < 0.05);
+    Eigen::MatrixXd Y(4, 50);
+    for (int k = 0; k < 50; ++k)
+        for (int i = 0; i < 4; ++i) Y(i, k) = gsl_ran_gaussian(rng, 1);
+    shrunk_covariance(Y, lambda);
+    CHECK(lambda > 0.5);  // no true correlation: the estimate is shrunk most of the way
+    gsl_rng_free(rng);
+}
+
+TEST_CASE("score statistic is standard normal under no effect (exact covariance)", "[diagnose]") {
+    // Linear model y = J beta + e, e ~ N(0, Sigma) with Sigma correlated; beta fitted by GLS; the
+    // projected score of any fixed signature must then be N(0, 1).
+    const int n = 30, reps = 3000;
+    Eigen::MatrixXd Sigma(n, n), J(n, 2), S(n, 2);
+    for (int i = 0; i < n; ++i) {
+        const double x = (i + 1.0) / n;
+        J(i, 0) = x;
+        J(i, 1) = x * x;
+        S(i, 0) = std::sin(3 * M_PI * x);
+        S(i, 1) = x * x * x;  // partly absorbable
+        for (int j = 0; j < n; ++j) Sigma(i, j) = 0.5 * std::exp(-std::abs(i - j) / 5.0) + (i == j ? 0.2 : 0.0);
+    }
+    const Eigen::MatrixXd L = Sigma.llt().matrixL();
+    const Eigen::MatrixXd Li = L.inverse();
+    gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 11);
+    const std::vector<EffectInfo> eff{effect_info("tool_friction"), effect_info("tool_friction")};  // two-sided
+    double sum[2] = {0, 0}, sum2[2] = {0, 0};
+    int reject = 0;
+    for (int r = 0; r < reps; ++r) {
+        Eigen::VectorXd u(n);
+        for (int i = 0; i < n; ++i) u(i) = gsl_ran_gaussian(rng, 1);
+        const Eigen::VectorXd y = J * Eigen::Vector2d(3, -1) + L * u;
+        const Eigen::VectorXd beta = (Li * J).colPivHouseholderQr().solve(Li * y);
+        const std::vector<CandidateScore> c = score_candidates(Sigma, y - J * beta, J, S, eff, static_cast<std::uint64_t>(r), 200);
+        for (const CandidateScore& s : c) {
+            const int j = s.sensitivity[0] == S(0, 0) ? 0 : 1;
+            sum[j] += s.z;
+            sum2[j] += s.z * s.z;
+            if (s.p < 0.05) ++reject;
+        }
+    }
+    for (int j = 0; j < 2; ++j) {
+        // mean of N(0,1) over 3000: sd 0.018; variance: sd sqrt(2/3000) = 0.026; 4 sd bounds
+        CHECK(std::abs(sum[j] / reps) < 0.073);
+        CHECK(sum2[j] / reps == Approx(1.0).margin(0.104));
+    }
+    // pointwise rejection at 5 %: 6000 tests, sd sqrt(.05 .95 / 6000) = 0.0028
+    CHECK(reject / 6000.0 == Approx(0.05).margin(0.012));
+    gsl_rng_free(rng);
+}
+
+TEST_CASE("a signature the fitted parameters can absorb is never blamed", "[diagnose]") {
+    const DiagnosisModel model = synthetic_model();
+    const OutputRows data = synthetic_data({}, 3);
+    DiagnoseOptions o = fast_options();
+    o.candidates = {"pith", "softening"};
+    o.max_effects = 1;
+    const Diagnosis d = diagnose(model, data, kStart, o);
+    REQUIRE(d.rounds.size() == 1);
+    for (const CandidateScore& c : d.rounds[0].candidates)
+        if (c.effect == "pith") {
+            CHECK(c.unabsorbed < 1e-6);  // the signature x is exactly the first parameter's direction
+            CHECK(c.p == 1.0);
+        }
+}
+
+TEST_CASE("a hidden effect is ranked first, its size recovered, the error at least halved", "[diagnose]") {
+    const DiagnosisModel model = synthetic_model();
+    for (const auto& [name, size] : std::vector<std::pair<std::string, double>>{
+             {"softening", 6.0}, {"compliance", 3e-5}, {"seating", 2e-3}, {"tool_friction", -0.25}}) {
+        INFO("hidden effect " << name << " = " << size);
+        const OutputRows data = synthetic_data({{name, size}}, 5);
+        const Diagnosis d = diagnose(model, data, kStart, fast_options());
+        REQUIRE(!d.rounds.empty());
+        CHECK(d.rounds[0].candidates.front().effect == name);
+        REQUIRE(!d.found.empty());
+        CHECK(d.found.front() == name);
+        REQUIRE(d.final.effects.size() >= 1);
+        const double g = d.final.gamma[0], se = d.final.gamma_se[0];
+        CHECK(se > 0);
+        CHECK(std::abs(g - size) < 4 * se + 0.05 * std::abs(size));
+        CHECK(d.final.errors[0].error <= 0.5 * d.initial.errors[0].error);
+    }
+}
+
+TEST_CASE("two hidden effects are both found", "[diagnose]") {
+    const DiagnosisModel model = synthetic_model();
+    const OutputRows data = synthetic_data({{"softening", 6.0}, {"seating", 2e-3}}, 8);
+    const Diagnosis d = diagnose(model, data, kStart, fast_options());
+    REQUIRE(d.found.size() == 2);
+    CHECK(((d.found[0] == "softening" && d.found[1] == "seating") || (d.found[0] == "seating" && d.found[1] == "softening")));
+    CHECK(d.final.errors[0].error <= 0.5 * d.initial.errors[0].error);
+}
+
+TEST_CASE("null data: the false-alarm rate of the whole loop is near alpha", "[diagnose]") {
+    const DiagnosisModel model = synthetic_model();
+    DiagnoseOptions o = fast_options();
+    o.max_effects = 1;
+    o.mc_draws = 1000;
+    const int reps = 1000;
+    int alarms = 0;
+    for (int r = 0; r < reps; ++r) {
+        o.noise_base_seed = 7000 + static_cast<std::uint64_t>(r);
+        const Diagnosis d = diagnose(model, synthetic_data({}, 100 + static_cast<std::uint64_t>(r)), kStart, o);
+        if (!d.rounds.empty() && !d.rounds[0].chosen.empty()) ++alarms;
+    }
+    const double rate = static_cast<double>(alarms) / reps;
+    INFO("false alarms " << alarms << " of " << reps);
+    // binomial sd at alpha = 0.05 over 1000 replicates: 0.0069; 3 sd either side (measured: 0.039)
+    CHECK(rate <= 0.05 + 0.021);
+    CHECK(rate >= 0.05 - 0.021);
+}
