@@ -1,0 +1,98 @@
+// The residual loop on the real virtual laboratory (issue 6 proof, the cases CI can afford; the
+// fuller study over every effect is examples/diagnose_study.sh).
+//
+// Data: the toolkit's own measurements (calib/synthetic.h) of the 40 mm internode at known strengths
+// and CoV 0.2, made on specimen seeds the diagnosis never uses (201..), 1 % measurement noise, one or
+// two library effects switched on; the MeasuredSet carries nothing that names them. The diagnosis
+// starts from strengths 10-15 % off the truth; its first step refits them on chi2 (the calibration
+// here: Levenberg-Marquardt instead of the NLopt loop, to stay within the CI budget). All seven
+// library effects are candidates.
+#include "calib/diagnose.h"
+#include "calib/synthetic.h"
+#include "calib_fixtures.h"
+
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+using namespace stalk;
+
+namespace {
+
+LabSetup diag_lab() {
+    LabSetup lab = testing::small_lab();
+    lab.bending.end_displacement = 0.003;
+    lab.bending.unload = false;
+    lab.compression.end_deflection = 0.3;
+    lab.compression.unload = false;
+    return lab;
+}
+
+const std::vector<double> kTruth{60e6, 40e6, 20e6};
+
+MeasuredSet data_with(const std::vector<std::pair<std::string, double>>& effects, std::uint64_t noise_seed) {
+    SyntheticSpec s;
+    s.params = kTruth;
+    s.cov = 0.2;
+    s.effects = effects;
+    s.seeds = {201, 202, 203, 204, 205, 206};
+    s.noise = 0.01;
+    s.noise_seed = noise_seed;
+    s.bending_travel = 0.003;
+    s.bending_dx = 2e-4;
+    s.compression_deflection = 0.3;
+    s.compression_dx = 0.02;
+    return make_synthetic_set(diag_lab(), s);
+}
+
+Diagnosis run(const MeasuredSet& meas) {
+    LabSetup lab = diag_lab();
+    align_protocols(lab, meas);
+    const OutputRows rows = output_rows(meas);
+    const DiagnosisModel model = lab_model(lab, meas, rows, 0.2, ParameterSpace{});
+    DiagnoseOptions o;
+    o.seeds = {1, 2, 3};
+    o.noise_members = 8;
+    o.refit_iterations = 4;
+    o.mc_draws = 4000;
+    o.max_effects = 2;
+    return diagnose(model, rows, {std::log(66e6), std::log(35e6), std::log(22e6)}, o);
+}
+
+double worst_curve_error(const FitState& s) {
+    double e = 0;
+    for (const TestError& t : s.errors)
+        if (t.test != "cutting") e = std::max(e, t.error);
+    return e;
+}
+
+}  // namespace
+
+TEST_CASE("hidden machine compliance is found, sized and removes at least half the error", "[diagnose][lab]") {
+    const double truth = 5e-6;  // m/N: the 40 mm specimen's own compliance is about 7e-6 m/N
+    const Diagnosis d = run(data_with({{"compliance", truth}}, 11));
+    REQUIRE(!d.rounds.empty());
+    CHECK(d.rounds[0].candidates.front().effect == "compliance");
+    REQUIRE(!d.found.empty());
+    CHECK(d.found.front() == "compliance");
+    const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
+    INFO("compliance " << g << " +- " << se << " (truth " << truth << ")");
+    CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
+    CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
+}
+
+TEST_CASE("two hidden effects (compliance and pith core) are both found", "[diagnose][lab]") {
+    const Diagnosis d = run(data_with({{"compliance", 5e-6}, {"pith", 0.06}}, 12));
+    INFO(d.conclusion);
+    REQUIRE(d.found.size() == 2);
+    CHECK(std::find(d.found.begin(), d.found.end(), "compliance") != d.found.end());
+    CHECK(std::find(d.found.begin(), d.found.end(), "pith") != d.found.end());
+    CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
+}
+
+TEST_CASE("null data: no effect is claimed", "[diagnose][lab]") {
+    const Diagnosis d = run(data_with({}, 13));
+    INFO(d.conclusion);
+    CHECK(d.found.empty());
+    CHECK(d.conclusion == "no effect found");
+}
