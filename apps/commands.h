@@ -35,7 +35,32 @@ struct EnsembleArgs {
     std::string command;
 };
 
+struct DiagnoseArgs {
+    std::string from;          ///< calibration results folder or its results.json ("" = end to end: calibrate first)
+    std::string config, measurements, out;
+    std::optional<double> cov; ///< end to end: the CoV; with --from it must match
+    bool quiet = false;
+    int threads = 0;
+    std::string command;
+};
+
+struct SyntheticArgs {
+    std::string config, out, truth_out;
+    std::vector<std::string> effects;  ///< NAME=VALUE
+    int specimens = 5;
+    std::uint64_t first_seed = 100001;
+    double noise = 0.01;
+    std::uint64_t noise_seed = 1;
+    std::optional<double> cov;
+    double bending_travel = 0.006, compression_deflection = 0.4;
+    bool quiet = false;
+    int threads = 0;
+    std::string command;
+};
+
 int cmd_calibrate(const CalibrateArgs& a);
+int cmd_diagnose(const DiagnoseArgs& a);
+int cmd_make_synthetic(const SyntheticArgs& a);
 int cmd_ensemble(const EnsembleArgs& a);
 int cmd_study(const CalibrateArgs& a);
 int cmd_convergence(const CalibrateArgs& a);

@@ -127,6 +127,16 @@ class Section {
             }
         }
     }
+    void strings(const char* key, std::vector<std::string>& out) {
+        if (const json* v = get(key)) {
+            if (!v->is_array()) fail(key, "must be an array of strings " + got(*v));
+            out.clear();
+            for (const json& e : *v) {
+                if (!e.is_string()) fail(key, "must hold only strings " + got(e));
+                out.push_back(e.get<std::string>());
+            }
+        }
+    }
     void unsigned_list(const char* key, std::vector<std::uint64_t>& out) {
         if (const json* v = get(key)) {
             if (!v->is_array()) fail(key, "must be an array of non-negative integers " + got(*v));
@@ -271,6 +281,15 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"calibration.local_evaluations", "/calibration/local_evaluations"},
             {"calibration.xtol_rel", "/calibration/xtol_rel"},
             {"calibration.ftol_rel", "/calibration/ftol_rel"},
+            {"diagnosis.seeds", "/diagnosis/seeds"},
+            {"diagnosis.noise_members", "/diagnosis/noise_members"},
+            {"diagnosis.alpha", "/diagnosis/alpha"},
+            {"diagnosis.candidates", "/diagnosis/candidates"},
+            {"diagnosis.max_effects", "/diagnosis/max_effects"},
+            {"diagnosis.refit_iterations", "/diagnosis/refit_iterations"},
+            {"diagnosis.theta_step", "/diagnosis/theta_step"},
+            {"diagnosis.noise_floor", "/diagnosis/noise_floor"},
+            {"diagnosis.mc_draws", "/diagnosis/mc_draws"},
             {"tests.cutting.pendulum_mass", "/tests/cutting/pendulum_mass_kg"},
             {"tests.cutting.arm_length", "/tests/cutting/arm_length_m"},
             {"tests.cutting.pendulum_inertia", "/tests/cutting/pendulum_inertia_kgm2"},
@@ -406,6 +425,7 @@ void validate_config(const StudyConfig& c, const std::string& file) {
         validate(c.calibration.objective);
         validate(c.calibration.space);
         validate(c.calibration.optimiser);
+        validate(c.diagnosis);
         if (c.covs.empty()) throw std::invalid_argument("calibration.covs must hold at least one CoV (got none)");
         for (double v : c.covs)
             if (!(v >= 0 && v <= 1)) throw std::invalid_argument("calibration.covs must hold CoVs in [0, 1] (got " + format_value(v) + ")");
@@ -567,6 +587,23 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
         s.unsigned64("nlopt_seed", o.optimiser.nlopt_seed);
         s.finish();
     }
+    {
+        Section s = top.object("diagnosis");
+        DiagnoseOptions& o = c.diagnosis;
+        s.unsigned_list("seeds", o.seeds);
+        s.integer("noise_members", o.noise_members);
+        s.unsigned64("noise_base_seed", o.noise_base_seed);
+        s.number("alpha", o.alpha);
+        s.strings("candidates", o.candidates);
+        s.integer("max_effects", o.max_effects);
+        s.integer("refit_iterations", o.refit_iterations);
+        s.number("theta_step", o.theta_step);
+        s.boolean("polish", o.polish);
+        s.number("noise_floor", o.noise_floor);
+        s.integer("mc_draws", o.mc_draws);
+        s.unsigned64("mc_seed", o.mc_seed);
+        s.finish();
+    }
     top.unsigned64("seed", c.seed);
     top.string("measurements", c.measurements);
     top.finish();
@@ -704,6 +741,7 @@ json to_json(const StudyConfig& c) {
                         {"xtol_rel", ca.optimiser.xtol_rel},
                         {"ftol_rel", ca.optimiser.ftol_rel},
                         {"nlopt_seed", ca.optimiser.nlopt_seed}};
+    j["diagnosis"] = to_json(c.diagnosis);
     j["seed"] = c.seed;
     j["measurements"] = c.measurements;
     return j;

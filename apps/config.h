@@ -9,6 +9,7 @@
 #pragma once
 
 #include "calib/calibration.h"
+#include "calib/diagnose.h"
 #include "core/lab.h"
 #include "core/specimen.h"
 
@@ -34,6 +35,7 @@ struct StudyConfig {
     std::string measurements = "measurements/cornstalk";  ///< measured set directory (calibration target)
     CalibrationOptions calibration;  ///< seeds, weights, bounds, NLopt stages (cov/progress/stop set per run)
     std::vector<double> covs{0.0, 0.2, 0.4, 0.6, 0.8, 1.0};  ///< CoVs of the study [-], each in [0, 1]
+    DiagnoseOptions diagnosis;       ///< the residual loop (diagnose command)
     nlohmann::json raw;  ///< the JSON as read (null for defaults); not written by to_json
 };
 

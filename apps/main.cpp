@@ -9,6 +9,9 @@
 //   stalk study --out DIR [--cov X] [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
 //   stalk convergence [--out DIR] [--config FILE] [--threads N] [--cov X] [--seeds 1 2 3] [--test T ...]
 //   stalk report --in DIR [--quiet]
+//   stalk diagnose --out DIR (--from CALIBRATION_DIR | --cov X) [--config FILE] [--measurements DIR] [--threads N] [--quiet]
+//   stalk make-synthetic --out DIR [--truth FILE] [--effect NAME=VALUE ...] [--specimens N] [--first-seed S]
+//                        [--noise F] [--noise-seed S] [--cov X] [--bending-travel M] [--compression-deflection F] [--config FILE]
 //   [mpirun -np K] stalk ensemble --out DIR [--from results.json] [--members N] [--base-seed S] [--cov X] [--config FILE]
 //
 // Exit codes: 0 success, 1 unexpected failure (I/O, internal), 2 bad input (command line, config,
@@ -308,6 +311,34 @@ int main(int argc, char** argv) {
     conv->add_option("--seeds", conv_a.seeds, "seeds (default: the config's /calibration/seeds)");
     conv->add_option("--test", conv_a.tests, "only these tests")->check(CLI::IsMember({"bending", "compression", "cutting"}));
 
+    app::DiagnoseArgs diag_a;
+    double diag_cov = 0;
+    CLI::App* diag = cli.add_subcommand("diagnose", "trace the calibration residual to a missing effect, add it, report before/after");
+    diag->add_option("--from", diag_a.from, "calibration results folder (or its results.json)")->check(CLI::ExistingPath);
+    diag->add_option("--config", diag_a.config, "study configuration (default: the calibration's)")->check(CLI::ExistingFile);
+    diag->add_option("--measurements", diag_a.measurements, "measured set folder (default: the calibration's)")->check(CLI::ExistingDirectory);
+    diag->add_option("--out", diag_a.out, "results folder (written atomically)")->required();
+    CLI::Option* diag_cov_opt = diag->add_option("--cov", diag_cov, "end to end without --from: calibrate at this CoV first")->check(CLI::Range(0.0, 1.0));
+    diag->add_option("--threads", diag_a.threads, "OpenMP threads (0 = default); results do not depend on it")->check(CLI::NonNegativeNumber);
+    diag->add_flag("--quiet,-q", diag_a.quiet, "no progress output");
+    app::SyntheticArgs syn_a;
+    double syn_cov = 0;
+    CLI::App* syn = cli.add_subcommand("make-synthetic", "a measured set made by the model (hidden effects, noise) for testing the toolkit");
+    syn->add_option("--config", syn_a.config, "configuration: strengths, specimen, protocols")->check(CLI::ExistingFile);
+    syn->add_option("--out", syn_a.out, "measured set folder to write")->required();
+    syn->add_option("--truth", syn_a.truth_out, "file for what made the data (kept apart from them)");
+    syn->add_option("--effect", syn_a.effects, "hidden effect NAME=VALUE (repeatable), e.g. compliance=5e-6");
+    syn->add_option("--specimens", syn_a.specimens, "simulated specimens")->check(CLI::Range(2, 1000))->capture_default_str();
+    syn->add_option("--first-seed", syn_a.first_seed, "specimen seeds first-seed, first-seed+1, ...")->capture_default_str();
+    syn->add_option("--noise", syn_a.noise, "measurement noise sd, fraction of the peak")->check(CLI::Range(0.0, 0.99))->capture_default_str();
+    syn->add_option("--noise-seed", syn_a.noise_seed, "seed of the noise")->capture_default_str();
+    CLI::Option* syn_cov_opt = syn->add_option("--cov", syn_cov, "CoV of the strengths (default: the config's)")->check(CLI::Range(0.0, 1.0));
+    syn->add_option("--bending-travel", syn_a.bending_travel, "bending curve end [m]")->check(CLI::PositiveNumber)->capture_default_str();
+    syn->add_option("--compression-deflection", syn_a.compression_deflection, "compression curve end [fraction of D]")
+        ->check(CLI::Range(0.01, 0.9))->capture_default_str();
+    syn->add_option("--threads", syn_a.threads, "OpenMP threads (0 = default)")->check(CLI::NonNegativeNumber);
+    syn->add_flag("--quiet,-q", syn_a.quiet, "no progress output");
+
     try {
         cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -337,6 +368,16 @@ int main(int argc, char** argv) {
             return app::cmd_study(study_a);
         }
         if (*rep) return app::cmd_report(rep_a);
+        if (*diag) {
+            diag_a.command = command;
+            if (diag_cov_opt->count()) diag_a.cov = diag_cov;
+            return app::cmd_diagnose(diag_a);
+        }
+        if (*syn) {
+            syn_a.command = command;
+            if (syn_cov_opt->count()) syn_a.cov = syn_cov;
+            return app::cmd_make_synthetic(syn_a);
+        }
         if (*ens) {
             ens_a.command = command;
             if (ens_cov_opt->count()) ens_a.cov = ens_cov;

@@ -251,7 +251,33 @@ int cmd_report(const ReportArgs& a) {
             list.push_back({name, t->test + ": seed ensemble bands against the measured curve", sc.str()});
         }
     }
-    if (!any) throw std::invalid_argument("report: " + a.in + " holds no results.json, study.json or ensemble.h5");
+    if (fs::exists(dir / "diagnosis.json")) {  // diagnose
+        any = true;
+        const json d = read_json(dir / "diagnosis.json");
+        md << "## Diagnosis: " << d.at("conclusion").get<std::string>() << "\n\n";
+        md << "| test | error before | error after |\n|---|---|---|\n";
+        const json& eb = d.at("initial").at("errors");
+        const json& ea = d.at("final").at("errors");
+        for (auto it = eb.begin(); it != eb.end(); ++it)
+            md << "| " << it.key() << " | " << it->at("error").get<double>() << " +- " << it->at("error_se").get<double>() << " | "
+               << ea.at(it.key()).at("error").get<double>() << " +- " << ea.at(it.key()).at("error_se").get<double>() << " |\n";
+        md << "\n";
+        int round = 0;
+        for (const json& r : d.at("rounds")) {
+            md << "Round " << ++round << (r.at("chosen").get<std::string>().empty() ? ": nothing significant" : ": chose " + r.at("chosen").get<std::string>())
+               << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed |\n|---|---|---|---|---|---|\n";
+            for (const json& c : r.at("candidates"))
+                md << "| " << c.at("rank").get<int>() << " | " << c.at("effect").get<std::string>() << " | " << c.at("score_t").get<double>()
+                   << " | " << c.at("p").get<double>() << " | " << c.at("p_adjusted").get<double>() << " | " << c.at("unabsorbed").get<double>() << " |\n";
+            md << "\n";
+            if (r.contains("delta_bic"))
+                md << "Refit: delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>() ? " (confirmed)" : " (not confirmed)") << "\n\n";
+        }
+        for (const fs::path& png : {dir / "plots" / "diagnosis_residual_bending.png", dir / "plots" / "diagnosis_overlay_bending.png",
+                                    dir / "plots" / "diagnosis_residual_compression.png", dir / "plots" / "diagnosis_overlay_compression.png"})
+            if (fs::exists(png)) md << "![" << png.stem().string() << "](plots/" << png.filename().string() << ")\n\n";
+    }
+    if (!any) throw std::invalid_argument("report: " + a.in + " holds no results.json, study.json, ensemble.h5 or diagnosis.json");
     list.push_back(strength_distribution_plot(plots));
     for (const Plot& p : list) {
         render_plot(plots, p);

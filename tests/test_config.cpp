@@ -131,6 +131,19 @@ StudyConfig all_changed() {
     k.optimiser.xtol_rel = 1e-2;
     k.optimiser.ftol_rel = 1e-3;
     k.optimiser.nlopt_seed = 99;
+    DiagnoseOptions& g = c.diagnosis;
+    g.seeds = {4, 5, 6};
+    g.noise_members = 9;
+    g.noise_base_seed = 77;
+    g.alpha = 0.01;
+    g.candidates = {"seating", "bond_damping", "softening", "pith", "tool_friction", "gravity", "compliance"};  // rotated
+    g.max_effects = 1;
+    g.refit_iterations = 3;
+    g.theta_step = 0.1;
+    g.polish = false;
+    g.noise_floor = 0.01;
+    g.mc_draws = 500;
+    g.mc_seed = 3;
     return c;
 }
 

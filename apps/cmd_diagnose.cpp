@@ -1,0 +1,242 @@
+// diagnose: the residual loop (calib/diagnose.h) on a calibration, or end to end; make-synthetic:
+// measured sets from the model with hidden effects (calib/synthetic.h).
+//
+// Output of `diagnose --out DIR`:
+//   DIR/diagnosis.json          inputs, residual statistics before/after, every candidate's score,
+//                               p-value and rank per round, the chosen effects with their fitted size
+//                               and uncertainty, per-test errors before and after with jackknife errors
+//   DIR/residual_<test>.csv     per measured point: measured, sigma, model before/after with standard
+//                               errors, residual before/after (bending, compression)
+//   DIR/plots/*.png|svg|dat     residual against the abscissa with its +-2 sigma band; before/after
+//                               overlays on the measured curve
+//   DIR/run.json                provenance (marks DIR as a stalk results folder)
+#include "apps/commands.h"
+#include "apps/config.h"
+#include "apps/report.h"
+#include "apps/run_output.h"
+#include "calib/diagnose.h"
+#include "calib/synthetic.h"
+#include "core/atomic_file.h"
+#include "core/csv_table.h"
+
+#include <omp.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace stalk::app {
+
+namespace {
+
+json read_results(const std::string& from, fs::path& file) {
+    file = fs::is_directory(from) ? fs::path(from) / "results.json" : fs::path(from);
+    std::ifstream in(file);
+    if (!in) throw UsageError("--from " + from + ": cannot read " + file.string() + " (a calibration results folder or its results.json)");
+    json r;
+    try {
+        r = json::parse(in);
+    } catch (const json::exception& e) {
+        throw UsageError(file.string() + ": not valid JSON (" + e.what() + ")");
+    }
+    if (r.value("schema_version", "") != "stalk-calibration-results/1")
+        throw UsageError(file.string() + ": /schema_version must be \"stalk-calibration-results/1\"");
+    return r;
+}
+
+void write_residual_csv(const fs::path& file, const Diagnosis& d, const std::string& test) {
+    CsvTable t;
+    t.columns = {test == "compression" ? "deflection [1]" : "displacement [m]", "branch", "measured [N]", "sigma [N]",
+                 "before_mean [N]", "before_se [N]", "after_mean [N]", "after_se [N]", "residual_before [N]",
+                 "residual_after [N]"};
+    for (std::size_t i : d.rows.rows_of(test))
+        t.add_row({d.rows.x[i], double(d.rows.branch[i]), d.rows.measured[i], std::sqrt(d.sigma(i, i)), d.initial.mean[i],
+                   d.initial.mean_se[i], d.final.mean[i], d.final.mean_se[i], d.initial.residual[i], d.final.residual[i]});
+    write_csv(file, t, {"stalk diagnose: " + test + " residual = measured - model seed mean, before and after the found effects"});
+}
+
+std::vector<Plot> diagnosis_plots(const Diagnosis& d, const fs::path& plots) {
+    std::vector<Plot> list;
+    for (const std::string test : {"bending", "compression"}) {
+        const std::vector<std::size_t> idx = d.rows.rows_of(test);
+        if (idx.empty()) continue;
+        const bool frac = test == "compression";
+        std::vector<std::vector<double>> rows;
+        for (std::size_t i : idx) {
+            const double s = std::sqrt(d.sigma(i, i));
+            rows.push_back({d.rows.x[i] * (frac ? 100.0 : 1e3), d.rows.measured[i], d.initial.mean[i], d.final.mean[i],
+                            d.initial.residual[i], d.final.residual[i], -2 * s, 2 * s,
+                            d.initial.mean[i] - 1.96 * d.initial.mean_se[i], d.initial.mean[i] + 1.96 * d.initial.mean_se[i],
+                            d.final.mean[i] - 1.96 * d.final.mean_se[i], d.final.mean[i] + 1.96 * d.final.mean_se[i]});
+        }
+        const fs::path dat = plots / ("diagnosis_" + test + ".dat");
+        std::ofstream out(dat);
+        out << "# x measured before after residual_before residual_after band_lo band_hi before_lo before_hi after_lo after_hi\n";
+        out.precision(10);
+        for (const auto& r : rows) {
+            for (std::size_t k = 0; k < r.size(); ++k) out << (k ? " " : "") << r[k];
+            out << "\n";
+        }
+        out.close();
+        const std::string f = "'" + dat.string() + "'";
+        const std::string xl = frac ? "deflection [% of D]" : "anvil displacement [mm]";
+        std::ostringstream r;
+        r << "set xlabel '" << xl << "'\nset ylabel 'measured - model [N]'\n";
+        r << "plot " << f << " u 1:7:8 w filledcurves lc rgb '#dddddd' t '+-2 sigma (seed + measurement noise)', "
+          << f << " u 1:5 w lp pt 7 ps 0.5 lc rgb '#aa0000' t 'before', " << f
+          << " u 1:6 w lp pt 5 ps 0.5 lc rgb '#0000aa' t 'after (" << (d.found.empty() ? "no effect" : d.conclusion.substr(7)) << ")', 0 w l lc rgb 'black' t ''";
+        list.push_back({"diagnosis_residual_" + test, test + ": residual against the abscissa with its band", r.str()});
+        std::ostringstream o;
+        o << "set xlabel '" << xl << "'\nset ylabel 'force [N]'\nset key left top\n";
+        o << "plot " << f << " u 1:9:10 w filledcurves lc rgb '#f0c8c8' t 'before: 95 % of the seed mean', " << f
+          << " u 1:11:12 w filledcurves lc rgb '#c8c8f0' t 'after: 95 % of the seed mean', " << f
+          << " u 1:3 w l lw 2 lc rgb '#aa0000' t 'model before', " << f << " u 1:4 w l lw 2 lc rgb '#0000aa' t 'model after', "
+          << f << " u 1:2 w p pt 7 ps 0.5 lc rgb 'black' t 'measured'";
+        list.push_back({"diagnosis_overlay_" + test, test + ": model before and after against the measured curve", o.str()});
+    }
+    return list;
+}
+
+void print_summary(const Diagnosis& d) {
+    std::printf("%-12s %22s %22s\n", "test", "error before", "error after");
+    for (std::size_t t = 0; t < d.initial.errors.size(); ++t) {
+        const TestError& b = d.initial.errors[t];
+        const TestError& a = d.final.errors[t];
+        std::printf("%-12s %13.4g +- %-6.2g %13.4g +- %-6.2g\n", b.test.c_str(), b.error, b.error_se, a.error, a.error_se);
+    }
+    std::printf("%s (%d model points, %.0f s)\n", d.conclusion.c_str(), d.evaluations, d.wall_seconds);
+}
+
+}  // namespace
+
+int cmd_diagnose(const DiagnoseArgs& a) {
+    if (a.threads > 0) omp_set_num_threads(a.threads);
+    StudyConfig cfg;
+    std::vector<double> params;
+    double cov = 0;
+    std::string source, meas_path;
+    json calibration = nullptr;
+    if (!a.from.empty()) {
+        fs::path file;
+        const json r = read_results(a.from, file);
+        cfg = a.config.empty() ? config_from_json(r.at("inputs").at("config"), file.string() + " /inputs/config") : load_config(a.config);
+        const json& p = r.at("best").at("parameters");
+        params = {p.at("S_C_Pa").get<double>(), p.at("S_T_Pa").get<double>(), p.at("S_S_Pa").get<double>()};
+        if (p.contains("E_Pa")) params.push_back(p.at("E_Pa").get<double>());
+        cov = r.at("cov").get<double>();
+        if (a.cov && std::abs(*a.cov - cov) > 1e-12)
+            throw UsageError("--cov " + std::to_string(*a.cov) + " differs from the calibration's CoV " + std::to_string(cov) + " in " + file.string());
+        meas_path = r.at("inputs").at("measurements").at("path").get<std::string>();
+        source = file.string();
+    } else {
+        if (!a.cov) throw UsageError("diagnose needs --from <calibration results> or --cov X (end to end: calibrate first)");
+        cfg = load_config(a.config);
+        cov = *a.cov;
+        meas_path = cfg.measurements;
+        source = "end to end";
+    }
+    if (!a.measurements.empty()) meas_path = a.measurements;
+    const MeasuredSet meas = load_measured_set(meas_path);
+    ResultsDir out(a.out);
+    LabSetup lab = lab_setup(cfg);
+    if (a.from.empty()) {  // calibrate first
+        CalibrationOptions o = cfg.calibration;
+        o.cov = cov;
+        o.stop = &g_stop_requested;
+        if (!a.quiet) std::fprintf(stderr, "diagnose: calibrating at CoV %.2f first...\n", cov);
+        EvaluationLog log(out.tmp() / "calibration_history.jsonl", false);
+        const CalibrationResult r = calibrate(lab, meas, o, &log);
+        if (r.interrupted) throw std::runtime_error("interrupted during the calibration; nothing written");
+        params = r.best.params;
+        calibration = {{"parameters_Pa", params}, {"objective", r.best.objective}, {"evaluations", r.evaluations},
+                       {"nlopt", r.nlopt_message}, {"history", "calibration_history.jsonl"}};
+    }
+    align_protocols(lab, meas);
+    const OutputRows rows = output_rows(meas);
+    const DiagnosisModel model = lab_model(lab, meas, rows, cov, cfg.calibration.space);
+    std::vector<double> theta0;
+    for (double p : params) theta0.push_back(std::log(p));
+    if (theta0.size() != model.theta_names.size())
+        throw UsageError(source + ": " + std::to_string(theta0.size()) + " calibrated parameters but the configuration fits " +
+                         std::to_string(model.theta_names.size()) + " (/calibration/fit_modulus)");
+    const auto say = [&](const std::string& s) {
+        if (!a.quiet) std::fprintf(stderr, "%s\n", s.c_str());
+    };
+    const Diagnosis d = diagnose(model, rows, theta0, cfg.diagnosis, say);
+    json j = to_json(d);
+    j["schema_version"] = "stalk-diagnosis/1";
+    j["program_version"] = STALK_VERSION;
+    j["command"] = a.command;
+    j["inputs"] = {{"source", source}, {"cov", cov}, {"parameters_Pa", params}, {"config", to_json(cfg)},
+                   {"measurements", {{"name", meas.name}, {"path", meas_path}}}, {"calibration", calibration}};
+    write_file_atomically(out.tmp() / "diagnosis.json", [&](std::ostream& os) { os << j.dump(2) << '\n'; });
+    for (const char* t : {"bending", "compression"})
+        if (rows.has(t)) write_residual_csv(out.tmp() / (std::string("residual_") + t + ".csv"), d, t);
+    const json run = {{"program", {{"name", "stalk"}, {"version", STALK_VERSION}}}, {"command", a.command}, {"kind", "diagnosis"}};
+    write_file_atomically(out.tmp() / "run.json", [&](std::ostream& os) { os << run.dump(2) << '\n'; });
+    const fs::path plots = out.tmp() / "plots";
+    fs::create_directories(plots);
+    for (const Plot& p : diagnosis_plots(d, plots)) render_plot(plots, p);
+    out.commit();
+    if (!a.quiet) print_summary(d);
+    std::printf("wrote %s\n", (fs::path(a.out) / "diagnosis.json").c_str());
+    return 0;
+}
+
+int cmd_make_synthetic(const SyntheticArgs& a) {
+    if (a.threads > 0) omp_set_num_threads(a.threads);
+    const StudyConfig cfg = load_config(a.config);
+    SyntheticSpec s;
+    s.params = {cfg.material.strength.mean_compressive, cfg.material.strength.mean_tensile, cfg.material.strength.mean_shear};
+    s.cov = a.cov ? *a.cov : cfg.material.strength.cov_tensile;
+    for (const std::string& e : a.effects) {
+        const auto eq = e.find('=');
+        if (eq == std::string::npos) throw UsageError("--effect " + e + ": must be NAME=VALUE, e.g. compliance=5e-6");
+        double v = 0;
+        try {
+            std::size_t used = 0;
+            v = std::stod(e.substr(eq + 1), &used);
+            if (used != e.size() - eq - 1) throw std::invalid_argument("trailing characters");
+        } catch (const std::exception&) {
+            throw UsageError("--effect " + e + ": the value after '=' must be a number");
+        }
+        s.effects.emplace_back(e.substr(0, eq), v);
+    }
+    s.seeds.clear();
+    for (int k = 0; k < a.specimens; ++k) s.seeds.push_back(a.first_seed + static_cast<std::uint64_t>(k));
+    s.noise = a.noise;
+    s.noise_seed = a.noise_seed;
+    s.bending_travel = a.bending_travel;
+    s.compression_deflection = a.compression_deflection;
+    s.name = fs::path(a.out).filename().string();
+    validate(s);
+    if (!a.quiet) std::fprintf(stderr, "make-synthetic: %d specimens x 3 tests...\n", a.specimens);
+    const MeasuredSet m = make_synthetic_set(lab_setup(cfg), s);
+    if (fs::exists(a.out) && (!fs::is_directory(a.out) || (!fs::is_empty(a.out) && !fs::exists(fs::path(a.out) / "set.json"))))
+        throw UsageError("--out " + a.out + ": exists and is not a measured set (no set.json); refusing to replace it");
+    if (!a.truth_out.empty() && fs::path(a.truth_out).parent_path().lexically_normal() == fs::path(a.out).lexically_normal())
+        throw UsageError("--truth " + a.truth_out + ": must not lie inside the data folder " + a.out + " (the data must not say what is in them)");
+    const fs::path tmp = fs::path(a.out).string() + ".tmp";
+    fs::remove_all(tmp);
+    write_measured_set(tmp, m, "SYNTHETIC measured set made by the stalk toolkit; not laboratory data.",
+                       "stalk make-synthetic: the model at the configuration's strengths, " + std::to_string(a.specimens) +
+                           " simulated specimens, measurement noise added. What else went into it is recorded apart from the data.");
+    fs::remove_all(a.out);
+    fs::rename(tmp, a.out);
+    if (!a.truth_out.empty()) {
+        json t = synthetic_truth(s);
+        t["command"] = a.command;
+        t["program_version"] = STALK_VERSION;
+        t["data"] = a.out;
+        write_file_atomically(a.truth_out, [&](std::ostream& os) { os << t.dump(2) << '\n'; });
+    }
+    std::printf("wrote %s%s\n", a.out.c_str(), a.truth_out.empty() ? "" : (" (truth: " + a.truth_out + ")").c_str());
+    return 0;
+}
+
+}  // namespace stalk::app
