@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# The fuller proof of the residual loop (issue 6): for every effect of the library, measurements made by
+# the toolkit with that effect hidden in them (specimen seeds the diagnosis never uses, 1 % noise), then
+# `stalk diagnose` end to end (NLopt calibration of the strengths first, then screening and refit), and
+# a null case without any effect repeated over several noise seeds (false alarms).
+# Writes OUT/<case>/{data,truth.json,diagnosis/} and OUT/summary.md.
+#
+#   examples/diagnose_study.sh [OUT] [STALK]        (defaults: diagnose-study, build/apps/stalk)
+#
+# Cost: about 2-4 minutes per case on 2 cores with the small specimen of examples/diagnose_study.json.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+out="${1:-diagnose-study}"
+stalk="${2:-build/apps/stalk}"
+cfg="$here/diagnose_study.json"
+mkdir -p "$out"
+declare -A size=(
+  [compliance]=5e-6 [seating]=6e-4 [bond_damping]=0.3 [softening]=3 [pith]=0.06 [tool_friction]=0.4 [gravity]=1
+)
+summary="$out/summary.md"
+{
+  echo "# diagnose study ($(date -u +%Y-%m-%d), $("$stalk" --version 2>/dev/null || echo stalk))"
+  echo
+  echo "| case | hidden | found | error before (worst curve) | error after | seconds |"
+  echo "|---|---|---|---|---|---|"
+} > "$summary"
+run_case() {  # name, effect args...
+  local name="$1"; shift
+  local dir="$out/$name"
+  rm -rf "$dir"; mkdir -p "$dir"
+  "$stalk" make-synthetic --config "$cfg" --cov 0.2 --out "$dir/data" --truth "$dir/truth.json" \
+      --specimens 6 --first-seed 201 --noise 0.01 --noise-seed "${NOISE_SEED:-11}" \
+      --bending-travel 0.003 --compression-deflection 0.3 "$@" -q
+  local t0=$SECONDS
+  "$stalk" diagnose --config "$cfg" --measurements "$dir/data" --cov 0.2 --out "$dir/diagnosis" -q > "$dir/diagnose.log"
+  local dt=$((SECONDS - t0))
+  /usr/bin/python3 - "$dir" "$name" "$dt" "$*" >> "$summary" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1] + "/diagnosis/diagnosis.json"))
+def worst(s):
+    return max(v["error"] for k, v in s["errors"].items() if k != "cutting")
+print(f"| {sys.argv[2]} | {sys.argv[4] or 'none'} | {d['conclusion']} | {worst(d['initial']):.4f} | {worst(d['final']):.4f} | {sys.argv[3]} |")
+PY
+}
+for e in compliance seating bond_damping softening pith tool_friction gravity; do
+  run_case "$e" --effect "$e=${size[$e]}"
+done
+run_case two_effects --effect compliance=5e-6 --effect seating=6e-4
+for s in 21 22 23 24 25; do NOISE_SEED=$s run_case "null_$s"; done
+cat "$summary"
