@@ -219,7 +219,8 @@ int cmd_make_synthetic(const SyntheticArgs& a) {
     const MeasuredSet m = make_synthetic_set(lab_setup(cfg), s);
     if (fs::exists(a.out) && (!fs::is_directory(a.out) || (!fs::is_empty(a.out) && !fs::exists(fs::path(a.out) / "set.json"))))
         throw UsageError("--out " + a.out + ": exists and is not a measured set (no set.json); refusing to replace it");
-    if (!a.truth_out.empty() && fs::path(a.truth_out).parent_path().lexically_normal() == fs::path(a.out).lexically_normal())
+    const fs::path rel = fs::absolute(a.truth_out).lexically_normal().lexically_relative(fs::absolute(a.out).lexically_normal());
+    if (!a.truth_out.empty() && !rel.empty() && *rel.begin() != "..")
         throw UsageError("--truth " + a.truth_out + ": must not lie inside the data folder " + a.out + " (the data must not say what is in them)");
     const fs::path tmp = fs::path(a.out).string() + ".tmp";
     fs::remove_all(tmp);

@@ -88,4 +88,41 @@ for a, b in zip(h5, dat):
     assert abs(a - b) <= 1e-8 * max(1.0, abs(a)), (a, b)
 print("plot data == HDF5 data:", len(h5), "points")
 PY
+# diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input
+cat > "$out/diag.json" <<'JSON'
+{"diagnosis": {"seeds": [1], "noise_members": 4, "refit_iterations": 1, "candidates": ["compliance", "seating"],
+               "polish": false, "mc_draws": 200}}
+JSON
+/usr/bin/python3 - "$cfg" "$out/diag.json" "$out/diag_cfg.json" <<'PY'
+import json, sys
+c = json.load(open(sys.argv[1])); c.update(json.load(open(sys.argv[2]))); json.dump(c, open(sys.argv[3], "w"))
+PY
+"$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d" --threads 1 -q > "$out/log5" || fail "diagnose failed"
+/usr/bin/python3 - "$out/d/diagnosis.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+assert d["schema_version"] == "stalk-diagnosis/1"
+assert {c["effect"] for c in d["rounds"][0]["candidates"]} == {"compliance", "seating"}
+for c in d["rounds"][0]["candidates"]:
+    assert 0 <= c["p"] <= 1 and 0 <= c["p_adjusted"] <= 1 and c["rank"] in (1, 2)
+assert d["conclusion"] == "no effect found" or d["found"]
+assert set(d["initial"]["errors"]) == {"bending", "compression", "cutting"}
+PY
+test -s "$out/d/residual_bending.csv" && test -s "$out/d/plots/diagnosis_residual_bending.png" || fail "diagnose outputs missing"
+"$stalk" report --in "$out/d" -q && grep -q "Diagnosis" "$out/d/report.md" || fail "report lacks the diagnosis"
+echo '{"schema_version": "other"}' > "$out/notcal.json"
+set +e
+"$stalk" diagnose --from "$out/notcal.json" --out "$out/d2" 2> "$out/err5"; rc5=$?
+"$stalk" diagnose --out "$out/d3" 2> "$out/err6"; rc6=$?
+set -e
+[ "$rc5" -eq 2 ] && grep -q "notcal.json: /schema_version must be" "$out/err5" || fail "diagnose bad --from: rc $rc5 $(cat "$out/err5")"
+[ "$rc6" -eq 2 ] && grep -q "needs --from" "$out/err6" || fail "diagnose without --from/--cov: rc $rc6"
+# make-synthetic refuses to replace a folder that is not a measured set and keeps the truth out of the data
+mkdir -p "$out/precious" && echo keep > "$out/precious/file"
+set +e
+"$stalk" make-synthetic --config "$cfg" --out "$out/precious" --specimens 2 -q 2> "$out/err7"; rc7=$?
+"$stalk" make-synthetic --config "$cfg" --out "$out/syn" --truth "$out/syn/truth.json" --specimens 2 -q 2> "$out/err8"; rc8=$?
+set -e
+[ "$rc7" -eq 2 ] && test -s "$out/precious/file" || fail "make-synthetic replaced a foreign folder (rc $rc7)"
+[ "$rc8" -eq 2 ] && grep -q "must not lie inside the data folder" "$out/err8" || fail "truth inside the data accepted (rc $rc8)"
 echo "cli_calibrate: all checks passed"

@@ -253,6 +253,11 @@ TEST_CASE("config: bad input names the file, the JSON path and the rule", "[conf
         require_config_error(fixture("bad_tension_criterion.json"), "/material/bond/tension_criterion",
                              {"must be one of outer_fibre, reference_minus", "inner_fibre"});
     }
+    SECTION("the diagnosis section") {
+        require_config_error(fixture("bad_diagnosis_alpha.json"), "/diagnosis/alpha", {"must lie in (0, 1)", "(got 1.5)"});
+        require_config_error(fixture("bad_diagnosis_candidate.json"), "/diagnosis/candidates",
+                             {"must name effects of the library", "unknown effect \"magic\"", "known: compliance, seating"});
+    }
     SECTION("files that are not configurations") {
         require_config_error(fixture("not_json.json"), "", {"is not valid JSON", "line 3"});
         require_config_error(fixture("duplicate_key.json"), "/seed", {"is given more than once"});
