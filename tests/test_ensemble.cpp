@@ -187,6 +187,13 @@ TEST_CASE("F-test of variances: a tabulated case and uniform p-values under the 
     CHECK(f_test_variances(1.0, 11, std::sqrt(3.7168), 11).p_value == Approx(t.p_value).epsilon(1e-10));  // symmetric
     // F = 1 with equal dof is the median of F(9, 9): P = Q = 1/2, p = 1 up to GSL's rounding
     CHECK(f_test_variances(6.8, 10, 6.8, 10).p_value == Approx(1.0).margin(1e-12));
+    // no model scatter at all (CoV 0): F = 0, significantly smaller than any measured scatter
+    const VarianceFTest z = f_test_variances(0.0, 30, 6.8, 10);
+    CHECK(z.statistic == 0.0);
+    CHECK(z.p_value == 0.0);
+    CHECK(z.ratio_lo == 0.0);
+    CHECK(z.ratio_hi == 0.0);
+    CHECK_THROWS_WITH(f_test_variances(-1.0, 30, 6.8, 10), Catch::Contains("f_test.sd_model"));
 
     // Under the null the p-value is uniform: shares below 0.05, 0.25, 0.5, 0.75 of 4000 tests
     // within 4 binomial sd (at most 0.032).

@@ -12,7 +12,9 @@
 namespace stalk {
 
 VarianceFTest f_test_variances(double sd1, int n1, double sd2, int n2, double confidence) {
-    require_positive("f_test.sd_model", sd1);
+    // sd_model = 0 is a real outcome (CoV 0: every seed is the same specimen): statistic 0, p = 0, the
+    // model's scatter is significantly below the measured one
+    require_at_least("f_test.sd_model", sd1, 0.0);
     require_positive("f_test.sd_measured", sd2);
     if (n1 < 2) fail_field("f_test.n_model", ">= 2", n1);
     if (n2 < 2) fail_field("f_test.n_measured", ">= 2", n2);
