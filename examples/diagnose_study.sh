@@ -6,6 +6,7 @@
 # Writes OUT/<case>/{data,truth.json,diagnosis/} and OUT/summary.md.
 #
 #   examples/diagnose_study.sh [OUT] [STALK]        (defaults: diagnose-study, build/apps/stalk)
+#   CASES="compliance softening null_21" examples/diagnose_study.sh ...   (a subset)
 #
 # Cost: about 2-4 minutes per case on 2 cores with the small specimen of examples/diagnose_study.json.
 set -euo pipefail
@@ -42,9 +43,12 @@ def worst(s):
 print(f"| {sys.argv[2]} | {sys.argv[4] or 'none'} | {d['conclusion']} | {worst(d['initial']):.4f} | {worst(d['final']):.4f} | {sys.argv[3]} |")
 PY
 }
-for e in compliance seating bond_damping softening pith tool_friction gravity; do
-  run_case "$e" --effect "$e=${size[$e]}"
+cases="${CASES:-compliance seating bond_damping softening pith tool_friction gravity two_effects null_21 null_22 null_23 null_24 null_25}"
+for c in $cases; do
+  case "$c" in
+    two_effects) run_case two_effects --effect compliance=5e-6 --effect seating=6e-4 ;;
+    null_*) NOISE_SEED="${c#null_}" run_case "$c" ;;
+    *) run_case "$c" --effect "$c=${size[$c]}" ;;
+  esac
 done
-run_case two_effects --effect compliance=5e-6 --effect seating=6e-4
-for s in 21 22 23 24 25; do NOISE_SEED=$s run_case "null_$s"; done
 cat "$summary"
