@@ -13,6 +13,8 @@
 
 #include <catch2/catch.hpp>
 
+#include <omp.h>
+
 #include <cmath>
 
 using namespace stalk;
@@ -95,4 +97,28 @@ TEST_CASE("null data: no effect is claimed", "[diagnose][lab]") {
     INFO(d.conclusion);
     CHECK(d.found.empty());
     CHECK(d.conclusion == "no effect found");
+}
+
+TEST_CASE("the diagnosis is the same with 1 and 2 threads", "[diagnose][lab]") {
+    const MeasuredSet meas = data_with({{"compliance", 5e-6}}, 14);
+    LabSetup lab = diag_lab();
+    align_protocols(lab, meas);
+    const OutputRows rows = output_rows(meas);
+    const DiagnosisModel model = lab_model(lab, meas, rows, 0.2, ParameterSpace{});
+    DiagnoseOptions o;
+    o.seeds = {1, 2};
+    o.noise_members = 3;
+    o.refit_iterations = 1;
+    o.candidates = {"compliance", "seating"};
+    o.max_effects = 1;
+    o.mc_draws = 500;
+    const std::vector<double> theta0{std::log(66e6), std::log(35e6), std::log(22e6)};
+    omp_set_num_threads(1);
+    nlohmann::json one = to_json(diagnose(model, rows, theta0, o));
+    omp_set_num_threads(2);
+    nlohmann::json two = to_json(diagnose(model, rows, theta0, o));
+    omp_set_num_threads(1);
+    one.erase("wall_seconds");
+    two.erase("wall_seconds");
+    CHECK(one.dump() == two.dump());  // bitwise: every number printed with full precision
 }
