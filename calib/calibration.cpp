@@ -133,7 +133,6 @@ Curve to_curve(const TestRun& run) {
     return c;
 }
 
-namespace {
 Curve measured_curve(const MeasuredCurve& m, double diameter) {
     Curve c;
     c.x = m.x;
@@ -143,6 +142,8 @@ Curve measured_curve(const MeasuredCurve& m, double diameter) {
     c.branch = m.branch;
     return c;
 }
+
+namespace {
 
 void score_curve(const std::vector<TestRun>& runs, const MeasuredCurve& m, double diameter, TestOutcome& out) {
     out.enabled = true;

@@ -102,6 +102,9 @@ ModelRuns run_model(const LabSetup& lab, const MaterialSpec& mat, const std::vec
 
 /// Convert a test run to a Curve in the measurement's abscissa units.
 Curve to_curve(const TestRun& run);
+/// A measured curve as a Curve in the simulation's abscissa units (compression given in m is divided
+/// by `diameter`: fraction of D).
+Curve measured_curve(const MeasuredCurve& m, double diameter);
 
 /// Score model runs against the measurements.
 Evaluation score(const ModelRuns& runs, const MeasuredSet& meas, const ObjectiveOptions& o);

@@ -2,10 +2,7 @@
 
 #include "core/seeding.h"
 
-#include <gsl/gsl_cdf.h>
 #include <gsl/gsl_multifit_nlinear.h>
-#include <gsl/gsl_randist.h>
-#include <gsl/gsl_rng.h>
 
 #include <algorithm>
 #include <chrono>
@@ -18,16 +15,6 @@ namespace stalk {
 
 namespace {
 constexpr std::uint64_t kNoiseTag = 0xD1A6;
-
-Curve measured_on_grid(const MeasuredCurve& m, double diameter) {
-    Curve c;
-    c.x = m.x;
-    if (m.x_unit == "m" && m.test == "compression")
-        for (double& x : c.x) x /= diameter;
-    c.force = m.y;
-    c.branch = m.branch;
-    return c;
-}
 
 std::string fmt(double v, int prec = 4) {
     std::ostringstream s;
@@ -48,7 +35,7 @@ OutputRows output_rows(const MeasuredSet& meas) {
     OutputRows rows;
     const double n_set = std::max(1, meas.specimen.n_specimens);
     auto add_curve = [&](const MeasuredCurve& mc, const std::string& t) {
-        const Curve c = measured_on_grid(mc, meas.specimen.diameter_m);
+        const Curve c = measured_curve(mc, meas.specimen.diameter_m);
         for (std::size_t k = 0; k < c.x.size(); ++k) {
             rows.test.push_back(t);
             rows.x.push_back(c.x[k]);
@@ -85,8 +72,8 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
     }
     const bool bend = rows.has("bending"), comp = rows.has("compression"), cut = rows.has("cutting");
     Curve bend_grid, comp_grid;
-    if (bend) bend_grid = measured_on_grid(*meas.bending, meas.specimen.diameter_m);
-    if (comp) comp_grid = measured_on_grid(*meas.compression, meas.specimen.diameter_m);
+    if (bend) bend_grid = measured_curve(*meas.bending, meas.specimen.diameter_m);
+    if (comp) comp_grid = measured_curve(*meas.compression, meas.specimen.diameter_m);
     const std::vector<std::size_t> rb = rows.rows_of("bending"), rc = rows.rows_of("compression"),
                                    rw = rows.rows_of("cutting");
     const std::size_t nrows = rows.size();
@@ -186,156 +173,6 @@ double FitState::total_error() const {
     return errors.empty() ? 0.0 : std::sqrt(s / static_cast<double>(errors.size()));
 }
 
-Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda) {
-    const Eigen::Index p = samples.rows(), N = samples.cols();
-    if (N < 2) throw std::invalid_argument("shrunk_covariance: need at least 2 samples");
-    const Eigen::VectorXd mean = samples.rowwise().mean();
-    const Eigen::MatrixXd c = samples.colwise() - mean;
-    Eigen::VectorXd sd(p);
-    for (Eigen::Index i = 0; i < p; ++i) sd(i) = std::sqrt(c.row(i).squaredNorm() / static_cast<double>(N - 1));
-    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(p, N);  // standardised; rows without spread stay 0
-    for (Eigen::Index i = 0; i < p; ++i)
-        if (sd(i) > 0) x.row(i) = c.row(i) / sd(i);
-    const double n = static_cast<double>(N);
-    // Schaefer & Strimmer (2005), target D: r_ij = n/(n-1) wbar_ij, Var(r_ij) = n/(n-1)^3 sum_k (w_kij - wbar_ij)^2
-    double num = 0, den = 0;
-    Eigen::MatrixXd R = Eigen::MatrixXd::Identity(p, p);
-    for (Eigen::Index i = 0; i < p; ++i)
-        for (Eigen::Index j = i + 1; j < p; ++j) {
-            if (sd(i) == 0 || sd(j) == 0) continue;
-            double wbar = 0;
-            for (Eigen::Index k = 0; k < N; ++k) wbar += x(i, k) * x(j, k);
-            wbar /= n;
-            double v = 0;
-            for (Eigen::Index k = 0; k < N; ++k) {
-                const double d = x(i, k) * x(j, k) - wbar;
-                v += d * d;
-            }
-            const double r = n / (n - 1) * wbar;
-            R(i, j) = R(j, i) = r;
-            num += n / ((n - 1) * (n - 1) * (n - 1)) * v;
-            den += r * r;
-        }
-    lambda = den > 0 ? std::clamp(num / den, 0.0, 1.0) : 1.0;
-    Eigen::MatrixXd C(p, p);
-    for (Eigen::Index i = 0; i < p; ++i)
-        for (Eigen::Index j = 0; j < p; ++j) C(i, j) = (i == j ? 1.0 : (1 - lambda) * R(i, j)) * sd(i) * sd(j);
-    return C;
-}
-
-Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
-                                 double noise_floor) {
-    const Eigen::Index n = static_cast<Eigen::Index>(rows.size());
-    if (seed_cov.rows() != n || seed_cov.cols() != n)
-        throw std::invalid_argument("noise_covariance: covariance size does not match the rows");
-    std::map<std::string, double> peak;
-    for (std::size_t i = 0; i < rows.size(); ++i) peak[rows.test[i]] = std::max(peak[rows.test[i]], std::abs(rows.measured[i]));
-    Eigen::MatrixXd S(n, n);
-    for (Eigen::Index i = 0; i < n; ++i)
-        for (Eigen::Index j = 0; j < n; ++j) {
-            // measured means over n_m specimens and model means over n_s seeds, with the model's correlations
-            const double f = 1.0 / n_seeds + 1.0 / std::sqrt(rows.n_measured[i] * rows.n_measured[j]);
-            S(i, j) = seed_cov(i, j) * f;
-        }
-    for (Eigen::Index i = 0; i < n; ++i) {
-        const double nm = rows.n_measured[i];
-        const double excess = rows.measured_sd[i] * rows.measured_sd[i] / nm - seed_cov(i, i) / nm;
-        const double fl = noise_floor * std::max(peak[rows.test[i]], 1e-300);
-        S(i, i) += std::max(0.0, excess) + fl * fl;
-    }
-    return S;
-}
-
-std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,
-                                             const Eigen::MatrixXd& J, const Eigen::MatrixXd& S,
-                                             const std::vector<EffectInfo>& effects, std::uint64_t mc_seed,
-                                             int mc_draws) {
-    const Eigen::LLT<Eigen::MatrixXd> llt(sigma);
-    if (llt.info() != Eigen::Success) throw std::runtime_error("score_candidates: the noise covariance is not positive definite");
-    const Eigen::VectorXd z = llt.matrixL().solve(r);
-    Eigen::MatrixXd Q;
-    if (J.cols() > 0) {
-        const Eigen::MatrixXd X = llt.matrixL().solve(J);
-        Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(X);
-        qr.setThreshold(1e-10);
-        const Eigen::Index rank = qr.rank();
-        const Eigen::MatrixXd Qfull = qr.householderQ();
-        Q = Qfull.leftCols(rank);
-    }
-    Eigen::VectorXd zt = z;  // the residual the fitted parameters cannot remove
-    if (Q.cols() > 0) zt -= Q * (Q.transpose() * z);
-    const double zt2 = zt.squaredNorm();
-    const double dof = static_cast<double>(z.size() - Q.cols() - 1);
-    std::vector<CandidateScore> out;
-    for (Eigen::Index j = 0; j < S.cols(); ++j) {
-        CandidateScore c;
-        c.effect = effects[j].name;
-        c.step = effects[j].step;
-        c.sensitivity.assign(S.col(j).data(), S.col(j).data() + S.rows());
-        const Eigen::VectorXd w = llt.matrixL().solve(S.col(j));
-        Eigen::VectorXd wt = w;
-        if (Q.cols() > 0) wt -= Q * (Q.transpose() * w);
-        const double nw = w.norm(), nwt = wt.norm();
-        c.unabsorbed = nw > 0 ? nwt / nw : 0.0;
-        if (nwt > 1e-12 * std::max(1.0, nw) && c.unabsorbed > 1e-6) {
-            c.z = wt.dot(z) / nwt;
-            c.lm = c.z * c.z;
-            // the noise level from the data: what is left after the fitted directions and the candidate
-            c.dispersion = dof > 0 ? std::max(1e-12, (zt2 - c.lm) / dof) : 1.0;
-            c.t = c.z / std::sqrt(c.dispersion);
-            c.p = effects[j].one_sided() ? gsl_cdf_tdist_Q(c.t, dof) : 2.0 * gsl_cdf_tdist_Q(std::abs(c.t), dof);
-            c.gamma_linear = wt.dot(z) / (nwt * nwt);
-        }
-        out.push_back(std::move(c));
-    }
-    // Family-wise adjustment by the distribution of the smallest p under "no effect": the scores are
-    // jointly normal with correlations w~_i.w~_j/(|w~_i||w~_j|); simulated with a seeded generator.
-    const Eigen::Index m = static_cast<Eigen::Index>(out.size());
-    Eigen::MatrixXd Wn = Eigen::MatrixXd::Zero(r.size(), m);
-    for (Eigen::Index j = 0; j < m; ++j) {
-        Eigen::VectorXd wt = llt.matrixL().solve(S.col(j));
-        if (Q.cols() > 0) wt -= Q * (Q.transpose() * wt);
-        if (out[j].lm > 0 || out[j].z != 0) Wn.col(j) = wt.normalized();
-    }
-    const Eigen::MatrixXd Rz = Wn.transpose() * Wn;
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Rz);
-    const Eigen::MatrixXd A = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
-    gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
-    gsl_rng_set(rng, static_cast<unsigned long>(mc_seed));
-    std::vector<double> min_p(static_cast<std::size_t>(mc_draws));
-    Eigen::VectorXd u(m);
-    for (int d = 0; d < mc_draws; ++d) {
-        for (Eigen::Index j = 0; j < m; ++j) u(j) = gsl_ran_gaussian_ziggurat(rng, 1.0);
-        const Eigen::VectorXd zz = A * u;
-        double mp = 1;
-        for (Eigen::Index j = 0; j < m; ++j) {
-            if (Wn.col(j).squaredNorm() == 0) continue;
-            const double pj = effects[j].one_sided() ? gsl_cdf_ugaussian_Q(zz(j)) : 2.0 * gsl_cdf_ugaussian_Q(std::abs(zz(j)));  // dof >> 1: t ~ normal
-            mp = std::min(mp, pj);
-        }
-        min_p[static_cast<std::size_t>(d)] = mp;
-    }
-    gsl_rng_free(rng);
-    std::sort(min_p.begin(), min_p.end());
-    for (CandidateScore& c : out) {
-        const auto below = std::upper_bound(min_p.begin(), min_p.end(), c.p) - min_p.begin();
-        c.p_adjusted = std::min(1.0, (static_cast<double>(below) + 1.0) / (static_cast<double>(mc_draws) + 1.0));
-        if (c.p >= 1.0) c.p_adjusted = 1.0;
-    }
-    std::vector<std::size_t> order(out.size());
-    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-        if (out[a].p != out[b].p) return out[a].p < out[b].p;
-        return out[a].lm > out[b].lm;
-    });
-    std::vector<CandidateScore> ranked;
-    for (std::size_t i = 0; i < order.size(); ++i) {
-        ranked.push_back(out[order[i]]);
-        ranked.back().rank = static_cast<int>(i) + 1;
-    }
-    return ranked;
-}
-
 namespace {
 
 struct Context {
@@ -377,19 +214,19 @@ struct Context {
     /// Per-seed outputs of each point (cached); runs the missing ones as one batch.
     std::vector<Eigen::MatrixXd> run(std::vector<ModelPoint> points) {
         for (ModelPoint& p : points) p = clamp(p);
-        std::vector<ModelPoint> todo;
+        std::vector<ModelPoint> missing;
         std::vector<std::vector<double>> keys;
         for (const ModelPoint& p : points) {
             const std::vector<double> k = key(p);
             if (!cache.count(k) && std::find(keys.begin(), keys.end(), k) == keys.end()) {
-                todo.push_back(p);
+                missing.push_back(p);
                 keys.push_back(k);
             }
         }
-        if (!todo.empty()) {
-            const std::vector<Eigen::MatrixXd> res = model.run(todo, opt.seeds);
-            for (std::size_t i = 0; i < todo.size(); ++i) cache[keys[i]] = res[i];
-            evaluations += static_cast<int>(todo.size());
+        if (!missing.empty()) {
+            const std::vector<Eigen::MatrixXd> res = model.run(missing, opt.seeds);
+            for (std::size_t i = 0; i < missing.size(); ++i) cache[keys[i]] = res[i];
+            evaluations += static_cast<int>(missing.size());
         }
         std::vector<Eigen::MatrixXd> out;
         for (const ModelPoint& p : points) out.push_back(cache.at(key(p)));
@@ -724,83 +561,6 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
     d.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     ctx.say(d.conclusion);
     return d;
-}
-
-namespace {
-nlohmann::json state_json(const FitState& s, const std::vector<std::string>& theta_names) {
-    nlohmann::json th = nlohmann::json::object();
-    for (std::size_t i = 0; i < s.theta.size(); ++i) {
-        th[i < theta_names.size() ? theta_names[i] : "theta" + std::to_string(i)] = s.theta[i];
-    }
-    nlohmann::json eff = nlohmann::json::array();
-    for (std::size_t j = 0; j < s.effects.size(); ++j)
-        eff.push_back({{"effect", s.effects[j]}, {"gamma", s.gamma[j]}, {"gamma_se", s.gamma_se[j]}, {"unit", effect_info(s.effects[j]).unit}});
-    nlohmann::json errs = nlohmann::json::object();
-    for (const TestError& e : s.errors)
-        errs[e.test] = {{"error", e.error}, {"error_se", e.error_se}, {"chi2", e.chi2}, {"points", e.points},
-                        {"metric", e.test == "cutting" ? "|mean - measured| / measured sd" : "NRMSE of the seed-mean curve"}};
-    nlohmann::json res = nlohmann::json::object();
-    for (const ResidualStats& r : s.residual_stats) {
-        nlohmann::json regions = nlohmann::json::array();
-        for (const ResidualRegion& g : r.regions)
-            regions.push_back({{"name", g.name}, {"points", g.points}, {"rms_whitened", g.rms_whitened}, {"mean_whitened", g.mean_whitened}});
-        res[r.test] = {{"chi2_pointwise", r.chi2},      {"chi2_pointwise_p", r.chi2_p}, {"lag1_autocorrelation", r.lag1_autocorrelation},
-                       {"ljung_box_q", r.ljung_box_q},  {"ljung_box_p", r.ljung_box_p}, {"ljung_box_lags", r.ljung_box_lags},
-                       {"runs", r.runs},                {"runs_z", r.runs_z},           {"runs_p", r.runs_p},
-                       {"structured", r.structured},    {"regions", regions}};
-    }
-    std::vector<double> strengths;
-    for (double t : s.theta) strengths.push_back(std::exp(t));
-    return {{"theta", th},         {"parameters", strengths}, {"effects", eff},   {"chi2", s.chi2},
-            {"rows", s.n},         {"fitted_parameters", s.k}, {"bic", s.bic},     {"aic", s.aic},
-            {"errors", errs},      {"total_error", s.total_error()}, {"residual", res}, {"model_mean", s.mean},
-            {"model_mean_se", s.mean_se}, {"whitened_residual", s.whitened}};
-}
-}  // namespace
-
-nlohmann::json to_json(const Diagnosis& d) {
-    const std::vector<std::string> names{"log_S_C", "log_S_T", "log_S_S", "log_E"};
-    nlohmann::json rounds = nlohmann::json::array();
-    for (const DiagnosisRound& r : d.rounds) {
-        nlohmann::json cands = nlohmann::json::array();
-        for (const CandidateScore& c : r.candidates)
-            cands.push_back({{"effect", c.effect}, {"rank", c.rank},       {"score_z", c.z}, {"score_t", c.t},
-                             {"dispersion", c.dispersion},
-                             {"lm", c.lm},         {"p", c.p},             {"p_adjusted", c.p_adjusted},
-                             {"unabsorbed", c.unabsorbed}, {"gamma_linear", c.gamma_linear}, {"step", c.step},
-                             {"unit", effect_info(c.effect).unit}, {"one_sided", effect_info(c.effect).one_sided()},
-                             {"sensitivity", c.sensitivity}});
-        nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen}};
-        if (!r.chosen.empty()) {
-            jr["after"] = state_json(r.after, names);
-            jr["delta_bic"] = r.delta_bic;
-            jr["delta_aic"] = r.delta_aic;
-            jr["confirmed"] = r.confirmed;
-        }
-        rounds.push_back(jr);
-    }
-    nlohmann::json rows = {{"test", d.rows.test},       {"x", d.rows.x},
-                           {"branch", d.rows.branch},   {"measured", d.rows.measured},
-                           {"measured_sd", d.rows.measured_sd}, {"n_measured", d.rows.n_measured}};
-    std::vector<double> sig;
-    for (Eigen::Index i = 0; i < d.sigma.rows(); ++i) sig.push_back(std::sqrt(d.sigma(i, i)));
-    rows["sigma"] = sig;
-    nlohmann::json lib = nlohmann::json::array();
-    for (const EffectInfo& e : effect_library())
-        lib.push_back({{"effect", e.name}, {"unit", e.unit}, {"phenomenon", e.phenomenon}, {"acts_on", e.acts_on},
-                       {"signature", e.signature}, {"step", e.step}, {"lower", e.lower}, {"upper", e.upper}});
-    return {{"options", to_json(d.options)},
-            {"noise", {{"seeds", d.noise_seeds}, {"shrinkage", d.shrinkage},
-                       {"model", "Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)"}}},
-            {"rows", rows},
-            {"initial", state_json(d.initial, names)},
-            {"rounds", rounds},
-            {"final", state_json(d.final, names)},
-            {"found", d.found},
-            {"conclusion", d.conclusion},
-            {"evaluations", d.evaluations},
-            {"wall_seconds", d.wall_seconds},
-            {"effect_library", lib}};
 }
 
 }  // namespace stalk

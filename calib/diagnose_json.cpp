@@ -1,0 +1,85 @@
+// diagnosis.json: the JSON form of a Diagnosis (calib/diagnose.h).
+#include "calib/diagnose.h"
+
+#include <cmath>
+
+namespace stalk {
+
+namespace {
+nlohmann::json state_json(const FitState& s, const std::vector<std::string>& theta_names) {
+    nlohmann::json th = nlohmann::json::object();
+    for (std::size_t i = 0; i < s.theta.size(); ++i) {
+        th[i < theta_names.size() ? theta_names[i] : "theta" + std::to_string(i)] = s.theta[i];
+    }
+    nlohmann::json eff = nlohmann::json::array();
+    for (std::size_t j = 0; j < s.effects.size(); ++j)
+        eff.push_back({{"effect", s.effects[j]}, {"gamma", s.gamma[j]}, {"gamma_se", s.gamma_se[j]}, {"unit", effect_info(s.effects[j]).unit}});
+    nlohmann::json errs = nlohmann::json::object();
+    for (const TestError& e : s.errors)
+        errs[e.test] = {{"error", e.error}, {"error_se", e.error_se}, {"chi2", e.chi2}, {"points", e.points},
+                        {"metric", e.test == "cutting" ? "|mean - measured| / measured sd" : "NRMSE of the seed-mean curve"}};
+    nlohmann::json res = nlohmann::json::object();
+    for (const ResidualStats& r : s.residual_stats) {
+        nlohmann::json regions = nlohmann::json::array();
+        for (const ResidualRegion& g : r.regions)
+            regions.push_back({{"name", g.name}, {"points", g.points}, {"rms_whitened", g.rms_whitened}, {"mean_whitened", g.mean_whitened}});
+        res[r.test] = {{"chi2_pointwise", r.chi2},      {"chi2_pointwise_p", r.chi2_p}, {"lag1_autocorrelation", r.lag1_autocorrelation},
+                       {"ljung_box_q", r.ljung_box_q},  {"ljung_box_p", r.ljung_box_p}, {"ljung_box_lags", r.ljung_box_lags},
+                       {"runs", r.runs},                {"runs_z", r.runs_z},           {"runs_p", r.runs_p},
+                       {"structured", r.structured},    {"regions", regions}};
+    }
+    std::vector<double> strengths;
+    for (double t : s.theta) strengths.push_back(std::exp(t));
+    return {{"theta", th},         {"parameters", strengths}, {"effects", eff},   {"chi2", s.chi2},
+            {"rows", s.n},         {"fitted_parameters", s.k}, {"bic", s.bic},     {"aic", s.aic},
+            {"errors", errs},      {"total_error", s.total_error()}, {"residual", res}, {"model_mean", s.mean},
+            {"model_mean_se", s.mean_se}, {"whitened_residual", s.whitened}};
+}
+}  // namespace
+
+nlohmann::json to_json(const Diagnosis& d) {
+    const std::vector<std::string> names{"log_S_C", "log_S_T", "log_S_S", "log_E"};
+    nlohmann::json rounds = nlohmann::json::array();
+    for (const DiagnosisRound& r : d.rounds) {
+        nlohmann::json cands = nlohmann::json::array();
+        for (const CandidateScore& c : r.candidates)
+            cands.push_back({{"effect", c.effect}, {"rank", c.rank},       {"score_z", c.z}, {"score_t", c.t},
+                             {"dispersion", c.dispersion},
+                             {"lm", c.lm},         {"p", c.p},             {"p_adjusted", c.p_adjusted},
+                             {"unabsorbed", c.unabsorbed}, {"gamma_linear", c.gamma_linear}, {"step", c.step},
+                             {"unit", effect_info(c.effect).unit}, {"one_sided", effect_info(c.effect).one_sided()},
+                             {"sensitivity", c.sensitivity}});
+        nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen}};
+        if (!r.chosen.empty()) {
+            jr["after"] = state_json(r.after, names);
+            jr["delta_bic"] = r.delta_bic;
+            jr["delta_aic"] = r.delta_aic;
+            jr["confirmed"] = r.confirmed;
+        }
+        rounds.push_back(jr);
+    }
+    nlohmann::json rows = {{"test", d.rows.test},       {"x", d.rows.x},
+                           {"branch", d.rows.branch},   {"measured", d.rows.measured},
+                           {"measured_sd", d.rows.measured_sd}, {"n_measured", d.rows.n_measured}};
+    std::vector<double> sig;
+    for (Eigen::Index i = 0; i < d.sigma.rows(); ++i) sig.push_back(std::sqrt(d.sigma(i, i)));
+    rows["sigma"] = sig;
+    nlohmann::json lib = nlohmann::json::array();
+    for (const EffectInfo& e : effect_library())
+        lib.push_back({{"effect", e.name}, {"unit", e.unit}, {"phenomenon", e.phenomenon}, {"acts_on", e.acts_on},
+                       {"signature", e.signature}, {"step", e.step}, {"lower", e.lower}, {"upper", e.upper}});
+    return {{"options", to_json(d.options)},
+            {"noise", {{"seeds", d.noise_seeds}, {"shrinkage", d.shrinkage},
+                       {"model", "Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)"}}},
+            {"rows", rows},
+            {"initial", state_json(d.initial, names)},
+            {"rounds", rounds},
+            {"final", state_json(d.final, names)},
+            {"found", d.found},
+            {"conclusion", d.conclusion},
+            {"evaluations", d.evaluations},
+            {"wall_seconds", d.wall_seconds},
+            {"effect_library", lib}};
+}
+
+}  // namespace stalk

@@ -1,0 +1,165 @@
+// The statistics of the residual loop: shrunk seed covariance, noise covariance, projected quasi-
+// score tests with the family-wise adjustment (calib/diagnose.h).
+#include "calib/diagnose.h"
+
+#include <gsl/gsl_cdf.h>
+#include <gsl/gsl_randist.h>
+#include <gsl/gsl_rng.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <stdexcept>
+
+namespace stalk {
+Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda) {
+    const Eigen::Index p = samples.rows(), N = samples.cols();
+    if (N < 2) throw std::invalid_argument("shrunk_covariance: need at least 2 samples");
+    const Eigen::VectorXd mean = samples.rowwise().mean();
+    const Eigen::MatrixXd c = samples.colwise() - mean;
+    Eigen::VectorXd sd(p);
+    for (Eigen::Index i = 0; i < p; ++i) sd(i) = std::sqrt(c.row(i).squaredNorm() / static_cast<double>(N - 1));
+    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(p, N);  // standardised; rows without spread stay 0
+    for (Eigen::Index i = 0; i < p; ++i)
+        if (sd(i) > 0) x.row(i) = c.row(i) / sd(i);
+    const double n = static_cast<double>(N);
+    // Schaefer & Strimmer (2005), target D: r_ij = n/(n-1) wbar_ij, Var(r_ij) = n/(n-1)^3 sum_k (w_kij - wbar_ij)^2
+    double num = 0, den = 0;
+    Eigen::MatrixXd R = Eigen::MatrixXd::Identity(p, p);
+    for (Eigen::Index i = 0; i < p; ++i)
+        for (Eigen::Index j = i + 1; j < p; ++j) {
+            if (sd(i) == 0 || sd(j) == 0) continue;
+            double wbar = 0;
+            for (Eigen::Index k = 0; k < N; ++k) wbar += x(i, k) * x(j, k);
+            wbar /= n;
+            double v = 0;
+            for (Eigen::Index k = 0; k < N; ++k) {
+                const double d = x(i, k) * x(j, k) - wbar;
+                v += d * d;
+            }
+            const double r = n / (n - 1) * wbar;
+            R(i, j) = R(j, i) = r;
+            num += n / ((n - 1) * (n - 1) * (n - 1)) * v;
+            den += r * r;
+        }
+    lambda = den > 0 ? std::clamp(num / den, 0.0, 1.0) : 1.0;
+    Eigen::MatrixXd C(p, p);
+    for (Eigen::Index i = 0; i < p; ++i)
+        for (Eigen::Index j = 0; j < p; ++j) C(i, j) = (i == j ? 1.0 : (1 - lambda) * R(i, j)) * sd(i) * sd(j);
+    return C;
+}
+
+Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
+                                 double noise_floor) {
+    const Eigen::Index n = static_cast<Eigen::Index>(rows.size());
+    if (seed_cov.rows() != n || seed_cov.cols() != n)
+        throw std::invalid_argument("noise_covariance: covariance size does not match the rows");
+    std::map<std::string, double> peak;
+    for (std::size_t i = 0; i < rows.size(); ++i) peak[rows.test[i]] = std::max(peak[rows.test[i]], std::abs(rows.measured[i]));
+    Eigen::MatrixXd S(n, n);
+    for (Eigen::Index i = 0; i < n; ++i)
+        for (Eigen::Index j = 0; j < n; ++j) {
+            // measured means over n_m specimens and model means over n_s seeds, with the model's correlations
+            const double f = 1.0 / n_seeds + 1.0 / std::sqrt(rows.n_measured[i] * rows.n_measured[j]);
+            S(i, j) = seed_cov(i, j) * f;
+        }
+    for (Eigen::Index i = 0; i < n; ++i) {
+        const double nm = rows.n_measured[i];
+        const double excess = rows.measured_sd[i] * rows.measured_sd[i] / nm - seed_cov(i, i) / nm;
+        const double fl = noise_floor * std::max(peak[rows.test[i]], 1e-300);
+        S(i, i) += std::max(0.0, excess) + fl * fl;
+    }
+    return S;
+}
+
+std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,
+                                             const Eigen::MatrixXd& J, const Eigen::MatrixXd& S,
+                                             const std::vector<EffectInfo>& effects, std::uint64_t mc_seed,
+                                             int mc_draws) {
+    const Eigen::LLT<Eigen::MatrixXd> llt(sigma);
+    if (llt.info() != Eigen::Success) throw std::runtime_error("score_candidates: the noise covariance is not positive definite");
+    const Eigen::VectorXd z = llt.matrixL().solve(r);
+    Eigen::MatrixXd Q;
+    if (J.cols() > 0) {
+        const Eigen::MatrixXd X = llt.matrixL().solve(J);
+        Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(X);
+        qr.setThreshold(1e-10);
+        const Eigen::Index rank = qr.rank();
+        const Eigen::MatrixXd Qfull = qr.householderQ();
+        Q = Qfull.leftCols(rank);
+    }
+    Eigen::VectorXd zt = z;  // the residual the fitted parameters cannot remove
+    if (Q.cols() > 0) zt -= Q * (Q.transpose() * z);
+    const double zt2 = zt.squaredNorm();
+    const double dof = static_cast<double>(z.size() - Q.cols() - 1);
+    std::vector<CandidateScore> out;
+    for (Eigen::Index j = 0; j < S.cols(); ++j) {
+        CandidateScore c;
+        c.effect = effects[j].name;
+        c.step = effects[j].step;
+        c.sensitivity.assign(S.col(j).data(), S.col(j).data() + S.rows());
+        const Eigen::VectorXd w = llt.matrixL().solve(S.col(j));
+        Eigen::VectorXd wt = w;
+        if (Q.cols() > 0) wt -= Q * (Q.transpose() * w);
+        const double nw = w.norm(), nwt = wt.norm();
+        c.unabsorbed = nw > 0 ? nwt / nw : 0.0;
+        if (nwt > 1e-12 * std::max(1.0, nw) && c.unabsorbed > 1e-6) {
+            c.z = wt.dot(z) / nwt;
+            c.lm = c.z * c.z;
+            // the noise level from the data: what is left after the fitted directions and the candidate
+            c.dispersion = dof > 0 ? std::max(1e-12, (zt2 - c.lm) / dof) : 1.0;
+            c.t = c.z / std::sqrt(c.dispersion);
+            c.p = effects[j].one_sided() ? gsl_cdf_tdist_Q(c.t, dof) : 2.0 * gsl_cdf_tdist_Q(std::abs(c.t), dof);
+            c.gamma_linear = wt.dot(z) / (nwt * nwt);
+        }
+        out.push_back(std::move(c));
+    }
+    // Family-wise adjustment by the distribution of the smallest p under "no effect": the scores are
+    // jointly normal with correlations w~_i.w~_j/(|w~_i||w~_j|); simulated with a seeded generator.
+    const Eigen::Index m = static_cast<Eigen::Index>(out.size());
+    Eigen::MatrixXd Wn = Eigen::MatrixXd::Zero(r.size(), m);
+    for (Eigen::Index j = 0; j < m; ++j) {
+        Eigen::VectorXd wt = llt.matrixL().solve(S.col(j));
+        if (Q.cols() > 0) wt -= Q * (Q.transpose() * wt);
+        if (out[j].lm > 0 || out[j].z != 0) Wn.col(j) = wt.normalized();
+    }
+    const Eigen::MatrixXd Rz = Wn.transpose() * Wn;
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Rz);
+    const Eigen::MatrixXd A = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+    gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, static_cast<unsigned long>(mc_seed));
+    std::vector<double> min_p(static_cast<std::size_t>(mc_draws));
+    Eigen::VectorXd u(m);
+    for (int d = 0; d < mc_draws; ++d) {
+        for (Eigen::Index j = 0; j < m; ++j) u(j) = gsl_ran_gaussian_ziggurat(rng, 1.0);
+        const Eigen::VectorXd zz = A * u;
+        double mp = 1;
+        for (Eigen::Index j = 0; j < m; ++j) {
+            if (Wn.col(j).squaredNorm() == 0) continue;
+            const double pj = effects[j].one_sided() ? gsl_cdf_ugaussian_Q(zz(j)) : 2.0 * gsl_cdf_ugaussian_Q(std::abs(zz(j)));  // dof >> 1: t ~ normal
+            mp = std::min(mp, pj);
+        }
+        min_p[static_cast<std::size_t>(d)] = mp;
+    }
+    gsl_rng_free(rng);
+    std::sort(min_p.begin(), min_p.end());
+    for (CandidateScore& c : out) {
+        const auto below = std::upper_bound(min_p.begin(), min_p.end(), c.p) - min_p.begin();
+        c.p_adjusted = std::min(1.0, (static_cast<double>(below) + 1.0) / (static_cast<double>(mc_draws) + 1.0));
+        if (c.p >= 1.0) c.p_adjusted = 1.0;
+    }
+    std::vector<std::size_t> order(out.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+        if (out[a].p != out[b].p) return out[a].p < out[b].p;
+        return out[a].lm > out[b].lm;
+    });
+    std::vector<CandidateScore> ranked;
+    for (std::size_t i = 0; i < order.size(); ++i) {
+        ranked.push_back(out[order[i]]);
+        ranked.back().rank = static_cast<int>(i) + 1;
+    }
+    return ranked;
+}
+
+}  // namespace stalk
