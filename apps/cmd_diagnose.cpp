@@ -157,8 +157,10 @@ int cmd_diagnose(const DiagnoseArgs& a) {
                        {"nlopt", r.nlopt_message}, {"history", "calibration_history.jsonl"}};
     }
     align_protocols(lab, meas);
-    const OutputRows rows = output_rows(meas);
-    const DiagnosisModel model = lab_model(lab, meas, rows, cov, cfg.calibration.space);
+    // the rows the calibration fitted: the same window (calibration.compression_max_deflection)
+    const MeasuredSet fit = fit_window(meas, cfg.calibration.objective);
+    const OutputRows rows = output_rows(fit);
+    const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space);
     std::vector<double> theta0;
     for (double p : params) theta0.push_back(std::log(p));
     if (theta0.size() != model.theta_names.size())

@@ -271,6 +271,7 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"calibration.weights.compression", "/calibration/weights/compression"},
             {"calibration.weights.cutting", "/calibration/weights/cutting"},
             {"calibration.penalty", "/calibration/penalty"},
+            {"calibration.compression_max_deflection", "/calibration/compression_max_deflection"},
             {"calibration.strength_min_Pa", "/calibration/strength_min_Pa"},
             {"calibration.strength_max_Pa", "/calibration/strength_max_Pa"},
             {"calibration.modulus_min_Pa", "/calibration/modulus_min_Pa"},
@@ -573,6 +574,7 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
             w.finish();
         }
         s.number("penalty", o.objective.penalty);
+        s.number("compression_max_deflection", o.objective.compression_max_deflection);
         s.number("strength_min_Pa", o.space.strength_min);
         s.number("strength_max_Pa", o.space.strength_max);
         s.boolean("fit_modulus", o.space.fit_modulus);
@@ -729,6 +731,7 @@ json to_json(const StudyConfig& c) {
                                      {"compression", ca.objective.weight_compression},
                                      {"cutting", ca.objective.weight_cutting}}},
                         {"penalty", ca.objective.penalty},
+                        {"compression_max_deflection", ca.objective.compression_max_deflection},
                         {"strength_min_Pa", ca.space.strength_min},
                         {"strength_max_Pa", ca.space.strength_max},
                         {"fit_modulus", ca.space.fit_modulus},

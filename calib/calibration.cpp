@@ -22,6 +22,32 @@ void validate(const ObjectiveOptions& o) {
     require_at_least("calibration.weights.compression", o.weight_compression, 0.0);
     require_at_least("calibration.weights.cutting", o.weight_cutting, 0.0);
     require_positive("calibration.penalty", o.penalty);
+    if (!(o.compression_max_deflection > 0.0 && o.compression_max_deflection <= 1.0))
+        fail_field("calibration.compression_max_deflection", "in (0, 1]", o.compression_max_deflection);
+}
+
+MeasuredSet fit_window(const MeasuredSet& meas, const ObjectiveOptions& o) {
+    MeasuredSet w = meas;
+    if (!meas.compression || o.compression_max_deflection >= 1.0) return w;
+    const MeasuredCurve& c = *meas.compression;
+    const double scale = c.x_unit == "m" ? 1.0 / meas.specimen.diameter_m : 1.0;
+    MeasuredCurve k = c;
+    k.x.clear();
+    k.y.clear();
+    k.y_sd.clear();
+    k.branch.clear();
+    for (std::size_t i = 0; i < c.x.size(); ++i) {
+        if (c.x[i] * scale > o.compression_max_deflection) continue;
+        k.x.push_back(c.x[i]);
+        k.y.push_back(c.y[i]);
+        if (!c.y_sd.empty()) k.y_sd.push_back(c.y_sd[i]);
+        if (!c.branch.empty()) k.branch.push_back(c.branch[i]);
+    }
+    if (k.x.size() < 2)
+        fail_field("calibration.compression_max_deflection", "to keep at least 2 rows of " + (c.source_file.empty() ? std::string("the compression curve") : c.source_file),
+                   o.compression_max_deflection);
+    w.compression = std::move(k);
+    return w;
 }
 
 void validate(const ParameterSpace& p) {
@@ -294,6 +320,7 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
     validate(opt.optimiser);
     LabSetup lab = lab_in;
     align_protocols(lab, meas);
+    const MeasuredSet fit = fit_window(meas, opt.objective);
     const auto t0 = std::chrono::steady_clock::now();
     CalibrationResult res;
     const unsigned n = opt.space.fit_modulus ? 4u : 3u;
@@ -314,7 +341,7 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
             std::vector<double> params(theta.size());
             for (std::size_t k = 0; k < theta.size(); ++k) params[k] = std::exp(theta[k]);
             const ModelRuns runs = run_model(lab, material_at(lab, params, opt.cov), opt.objective.seeds, bend, comp, cut);
-            e = score(runs, meas, opt.objective);
+            e = score(runs, fit, opt.objective);
             e.theta = theta;
             e.params = params;
             e.stage = stage;

@@ -47,7 +47,17 @@ struct ObjectiveOptions {
     double weight_compression = 1.0;  ///< w_t [-]
     double weight_cutting = 1.0;      ///< w_t [-]
     double penalty = 1e3;             ///< J of a failed (blown-up) evaluation
+    /// Compression rows (both branches) above this deflection [fraction of D] are left out of the
+    /// error. A ring of rigid spheres cannot flatten below two wall thicknesses (ring18: 4 sphere radii,
+    /// 29.6 % of D), so beyond 1 - 4r/D = 70.4 % the model force is overlap of stacked spheres, not
+    /// tissue (it reaches tens of kN where the stalk shows hundreds of N). Default 0.65; 1 = all rows.
+    double compression_max_deflection = 0.65;
 };
+
+/// The measured set the objective compares with: `meas` without the compression rows above
+/// o.compression_max_deflection (the protocols are aligned to the full set, so the press still travels
+/// to the measured end deflection and unloads from there).
+MeasuredSet fit_window(const MeasuredSet& meas, const ObjectiveOptions& o);
 
 struct ParameterSpace {
     double strength_min = 1e6;    ///< lower bound of S_C, S_T, S_S [Pa]
@@ -58,9 +68,9 @@ struct ParameterSpace {
 
 struct OptimiserOptions {
     std::string global_algorithm = "GN_DIRECT_L";  ///< NLopt name; "" = no global stage
-    int global_evaluations = 24;                   ///< budget of the global stage
+    int global_evaluations = 20;                   ///< budget of the global stage
     std::string local_algorithm = "LN_SBPLX";      ///< NLopt name; "" = no local stage
-    int local_evaluations = 36;                    ///< budget of the local stage
+    int local_evaluations = 28;                    ///< budget of the local stage
     double xtol_rel = 1e-3;                        ///< local stage: relative tolerance on theta
     double ftol_rel = 1e-4;                        ///< local stage: relative tolerance on J
     std::uint64_t nlopt_seed = 1;                  ///< nlopt_srand seed (stochastic algorithms)

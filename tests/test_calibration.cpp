@@ -107,3 +107,36 @@ TEST_CASE("calibration options are validated", "[calibration]") {
     o.space.strength_max = 1e6;
     CHECK_THROWS_WITH(calibrate(small_lab(), meas, o, nullptr), Catch::Contains("calibration.strength_max_Pa"));
 }
+
+TEST_CASE("the compression fit window keeps the rows up to the limit on both branches", "[calibration]") {
+    MeasuredSet meas;
+    meas.specimen.diameter_m = 0.02;
+    MeasuredCurve c;
+    c.test = "compression";
+    c.x_unit = "1";
+    c.x = {0.1, 0.5, 0.65, 0.7, 0.75, 0.7, 0.6, 0.3};
+    c.y = {1, 2, 3, 4, 5, 6, 7, 8};
+    c.y_sd = {.1, .2, .3, .4, .5, .6, .7, .8};
+    c.branch = {0, 0, 0, 0, 0, 1, 1, 1};
+    meas.compression = c;
+    ObjectiveOptions o;  // default limit 0.65
+    const MeasuredSet w = fit_window(meas, o);
+    // 0.65 itself is kept (the rule is "above the limit is left out"); 0.7, 0.75 and the unloading 0.7 go
+    CHECK(w.compression->x == std::vector<double>{0.1, 0.5, 0.65, 0.6, 0.3});
+    CHECK(w.compression->y == std::vector<double>{1, 2, 3, 7, 8});
+    CHECK(w.compression->y_sd == std::vector<double>{.1, .2, .3, .7, .8});
+    CHECK(w.compression->branch == std::vector<int>{0, 0, 0, 1, 1});
+    // the same curve in metres (deflection x D) gives the same rows
+    MeasuredSet m2 = meas;
+    for (double& x : m2.compression->x) x *= 0.02;
+    m2.compression->x_unit = "m";
+    CHECK(fit_window(m2, o).compression->y == w.compression->y);
+    // 1 keeps everything; a limit below every row is refused with the field and the rule
+    o.compression_max_deflection = 1.0;
+    CHECK(fit_window(meas, o).compression->x.size() == 8);
+    o.compression_max_deflection = 0.05;
+    CHECK_THROWS_WITH(fit_window(meas, o), Catch::Contains("calibration.compression_max_deflection") &&
+                                              Catch::Contains("at least 2 rows"));
+    o.compression_max_deflection = 0.0;
+    CHECK_THROWS_WITH(validate(o), Catch::Contains("calibration.compression_max_deflection") && Catch::Contains("(0, 1]"));
+}

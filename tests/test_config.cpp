@@ -119,6 +119,7 @@ StudyConfig all_changed() {
     k.objective.weight_compression = 0.5;
     k.objective.weight_cutting = 3;
     k.objective.penalty = 50;
+    k.objective.compression_max_deflection = 0.6;
     k.space.strength_min = 2e6;
     k.space.strength_max = 300e6;
     k.space.fit_modulus = true;
@@ -241,6 +242,8 @@ TEST_CASE("config: bad input names the file, the JSON path and the rule", "[conf
         require_config_error(fixture("cov_tensile_negative.json"), "/material/strength/cov_tensile",
                              {"must be >= 0", "(got -0.2)"});
         require_config_error(fixture("bad_restitution.json"), "/material/particle/restitution",
+                             {"must be in (0, 1]", "(got 1.5)"});
+        require_config_error(fixture("bad_compression_window.json"), "/calibration/compression_max_deflection",
                              {"must be in (0, 1]", "(got 1.5)"});
         require_config_error(fixture("bad_time_step_fraction.json"), "/simulation/time_step_fraction",
                              {"must be in (0, 1]", "(got 0)"});
