@@ -320,11 +320,6 @@ BondLoads BondSet::slot_loads(std::size_t k) const {
     return L;
 }
 
-BondLoads BondLoadsView::operator[](std::size_t b) const {
-    // `loads` is the first member of BondSet, so the view's address is the set's address.
-    return reinterpret_cast<const BondSet*>(this)->loads_of(b);
-}
-
 BondLoads BondSet::loads_of(std::size_t b) const {
     if (b >= size()) throw std::out_of_range("bond index " + std::to_string(b) + " out of range");
     if (!intact[b]) {

@@ -49,14 +49,7 @@ struct CacheAlignedAllocator {
     }
 };
 
-/// Transitional read-only view kept for old callers: `bonds.loads[b]` returns `bonds.loads_of(b)`.
-struct BondLoadsView {
-    [[deprecated("use BondSet::loads_of(b) or BondSet::stress_ratio(b)")]] BondLoads operator[](std::size_t b) const;
-};
-
 struct BondSet {
-    /// Deprecated (see BondLoadsView). Must stay the first member: the view finds its set at its own address.
-    BondLoadsView loads;
     // topology and reference state
     std::vector<std::uint32_t> pi, pj;
     std::vector<BondSection> section;

@@ -337,6 +337,4 @@ TEST_CASE("kernel loads are gathered into particle forces; results do not depend
         }
     }
     omp_set_num_threads(max_threads);
-    // the deprecated view reads the same loads
-    CHECK(static_cast<const void*>(&c.bonds.loads) == static_cast<const void*>(&c.bonds));
 }
