@@ -173,6 +173,13 @@ double FitState::total_error() const {
     return errors.empty() ? 0.0 : std::sqrt(s / static_cast<double>(errors.size()));
 }
 
+void confirm(DiagnosisRound& r) {
+    r.delta_bic = r.after.bic - r.before.bic;
+    r.delta_aic = r.after.aic - r.before.aic;
+    r.error_improved = r.after.total_error() <= r.before.total_error();
+    r.confirmed = r.delta_bic < 0 && r.error_improved;
+}
+
 namespace {
 
 struct Context {
@@ -532,12 +539,11 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         start.effects.emplace_back(top.effect, g0);
         ctx.say("  refitting with " + top.effect + " from gamma " + fmt(g0) + " " + info.unit);
         R.after = ctx.refit(start);
-        R.delta_bic = R.after.bic - R.before.bic;
-        R.delta_aic = R.after.aic - R.before.aic;
-        R.confirmed = R.delta_bic < 0;
+        confirm(R);
         ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
                 info.unit + ", chi2 " + fmt(R.before.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
-                (R.confirmed ? " (confirmed)" : " (not confirmed)"));
+                ", error " + fmt(R.before.total_error()) + " -> " + fmt(R.after.total_error()) +
+                (R.confirmed ? " (confirmed)" : R.error_improved ? " (not confirmed: BIC)" : " (not confirmed: the error rises)"));
         const bool confirmed = R.confirmed;
         if (confirmed) {
             current = R.after;

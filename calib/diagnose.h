@@ -38,7 +38,9 @@
 // Jacobian with the screening steps, evaluated as one parallel batch), starting from gamma's
 // one-step estimate w~^T z / w~^T w~. Information criteria with Sigma known up to its scale (the
 // scale profiled out): BIC = n ln(chi2/n) + k ln n, AIC = n ln(chi2/n) + 2k (k fitted parameters,
-// n rows). The effect is confirmed when BIC falls. Rounds repeat
+// n rows). The effect is confirmed when BIC falls and the per-test error (RMS of the tests' NRMSE and
+// cutting z) does not rise: chi2 weights rows by the whitened noise, so a refit can lower BIC while
+// moving the curves away from the data where the noise is large (seen with gravity). Rounds repeat
 // while a significant candidate remains, up to max_effects; none significant: "no effect found".
 // Uncertainty of gamma: sqrt of the diagonal of (J^T J)^-1 at the refit's optimum, times
 // max(1, sqrt(chi2/(n-k))).
@@ -150,11 +152,16 @@ struct CandidateScore {
     std::vector<double> sensitivity;  ///< d ybar / d gamma per row
 };
 
+/// The confirmation rule: BIC falls and the per-test error does not rise (sets the round's flags).
+struct DiagnosisRound;
+void confirm(DiagnosisRound& r);
+
 struct DiagnosisRound {
     FitState before;
     std::vector<CandidateScore> candidates;  ///< in rank order
     std::string chosen;                      ///< "" = nothing significant
-    bool confirmed = false;
+    bool confirmed = false;    ///< delta_bic < 0 and error_improved
+    bool error_improved = false;  ///< after.total_error() <= before.total_error()
     double delta_bic = 0, delta_aic = 0;
     FitState after;
 };

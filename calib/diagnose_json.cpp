@@ -55,6 +55,7 @@ nlohmann::json to_json(const Diagnosis& d) {
             jr["delta_bic"] = r.delta_bic;
             jr["delta_aic"] = r.delta_aic;
             jr["confirmed"] = r.confirmed;
+            jr["error_improved"] = r.error_improved;
         }
         rounds.push_back(jr);
     }

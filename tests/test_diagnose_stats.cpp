@@ -253,3 +253,30 @@ TEST_CASE("null data: the false-alarm rate of the whole loop is near alpha", "[d
     CHECK(rate <= 0.05 + 0.021);
     CHECK(rate >= 0.05 - 0.021);
 }
+
+TEST_CASE("an effect is confirmed only when BIC falls and the per-test error does not rise", "[diagnose]") {
+    auto state = [](double bic, double e_bend, double e_cut) {
+        FitState s;
+        s.bic = bic;
+        s.aic = bic - 1;
+        s.errors = {TestError{"bending", e_bend}, TestError{"cutting", e_cut}};
+        return s;
+    };
+    DiagnosisRound r;
+    r.before = state(100.0, 0.30, 0.40);  // total error sqrt((0.09 + 0.16) / 2) = 0.3536
+    r.after = state(90.0, 0.10, 0.20);
+    confirm(r);
+    CHECK(r.delta_bic == -10.0);
+    CHECK(r.error_improved);
+    CHECK(r.confirmed);
+    // BIC falls but one test moves away from the data more than the other comes closer (0.3606 > 0.3536)
+    r.after = state(90.0, 0.05, 0.51);
+    confirm(r);
+    CHECK_FALSE(r.error_improved);
+    CHECK_FALSE(r.confirmed);
+    // the error falls but BIC does not (the extra parameter costs more than it explains)
+    r.after = state(100.5, 0.29, 0.39);
+    confirm(r);
+    CHECK(r.error_improved);
+    CHECK_FALSE(r.confirmed);
+}
