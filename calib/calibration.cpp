@@ -43,9 +43,10 @@ MeasuredSet fit_window(const MeasuredSet& meas, const ObjectiveOptions& o) {
         if (!c.y_sd.empty()) k.y_sd.push_back(c.y_sd[i]);
         if (!c.branch.empty()) k.branch.push_back(c.branch[i]);
     }
-    if (k.x.size() < 2)
-        fail_field("calibration.compression_max_deflection", "to keep at least 2 rows of " + (c.source_file.empty() ? std::string("the compression curve") : c.source_file),
-                   o.compression_max_deflection);
+    if (k.x.size() < 2) {
+        const std::string of = c.source_file.empty() ? std::string("the compression curve") : c.source_file;
+        fail_field("calibration.compression_max_deflection", "to keep at least 2 rows of " + of, o.compression_max_deflection);
+    }
     w.compression = std::move(k);
     return w;
 }
