@@ -30,14 +30,14 @@ MeasuredSet fit_window(const MeasuredSet& meas, const ObjectiveOptions& o) {
     MeasuredSet w = meas;
     if (!meas.compression || o.compression_max_deflection >= 1.0) return w;
     const MeasuredCurve& c = *meas.compression;
-    const double scale = c.x_unit == "m" ? 1.0 / meas.specimen.diameter_m : 1.0;
+    const std::vector<double> frac = measured_curve(c, meas.specimen.diameter_m).x;  // fraction of D
     MeasuredCurve k = c;
     k.x.clear();
     k.y.clear();
     k.y_sd.clear();
     k.branch.clear();
     for (std::size_t i = 0; i < c.x.size(); ++i) {
-        if (c.x[i] * scale > o.compression_max_deflection) continue;
+        if (frac[i] > o.compression_max_deflection) continue;
         k.x.push_back(c.x[i]);
         k.y.push_back(c.y[i]);
         if (!c.y_sd.empty()) k.y_sd.push_back(c.y_sd[i]);
