@@ -1,4 +1,4 @@
-// Vectorised leapfrog update of free particles (see particle_kernel.h). Compiled like the bond
+// Vectorised leapfrog update of free particles, with or without damping (see particle_kernel.h). Compiled like the bond
 // kernel (-ffp-contract=fast -fno-math-errno, see core/CMakeLists.txt).
 #include "core/particle_kernel.h"
 
@@ -12,8 +12,8 @@ namespace stalk {
 
 namespace {
 
-template <std::size_t Lanes>
-inline __attribute__((always_inline)) double run(const ParticleStepArgs& a) {
+template <std::size_t Lanes, bool Damped>
+inline __attribute__((always_inline)) ParticleStepSums run(const ParticleStepArgs& a) {
     const std::size_t n = a.n;
     const double* __restrict M = a.mass;
     const double* __restrict In = a.inertia;
@@ -24,19 +24,48 @@ inline __attribute__((always_inline)) double run(const ParticleStepArgs& a) {
     double* __restrict W = a.w;
     double* __restrict Q = a.q;
     const double dt = a.dt, gx = a.gravity[0], gy = a.gravity[1], gz = a.gravity[2];
+    const double alpha = a.local_damping, eta = a.viscous_damping;
     const double quarter_dt2 = 0.25 * dt * dt;
-    double kin = 0, h2_max = 0;
+    double kin = 0, h2_max = 0, damp = 0, visc = 0;
+    // sign(u) as in the general loop: +1, -1, or 0 for u == 0 (a blend, no branch)
+    auto sgn = [](double u) { return (u > 0 ? 1.0 : 0.0) - (u < 0 ? 1.0 : 0.0); };
     // 1. velocities and positions
-#pragma omp simd simdlen(Lanes) reduction(+ : kin) reduction(max : h2_max)
+#pragma omp simd simdlen(Lanes) reduction(+ : kin, damp, visc) reduction(max : h2_max)
     for (std::size_t p = 0; p < n; ++p) {
         const double m = M[p], I = In[p];
         const double dt_m = dt / m, dt_I = dt / I;
-        const double vx = V[3 * p] + (F[3 * p] + m * gx) * dt_m;
-        const double vy = V[3 * p + 1] + (F[3 * p + 1] + m * gy) * dt_m;
-        const double vz = V[3 * p + 2] + (F[3 * p + 2] + m * gz) * dt_m;
-        const double wx = W[3 * p] + T[3 * p] * dt_I;
-        const double wy = W[3 * p + 1] + T[3 * p + 1] * dt_I;
-        const double wz = W[3 * p + 2] + T[3 * p + 2] * dt_I;
+        const double fx = F[3 * p] + m * gx, fy = F[3 * p + 1] + m * gy, fz = F[3 * p + 2] + m * gz;
+        const double tx = T[3 * p], ty = T[3 * p + 1], tz = T[3 * p + 2];
+        const double ux = V[3 * p], uy = V[3 * p + 1], uz = V[3 * p + 2];  // velocities before the step
+        const double ox = W[3 * p], oy = W[3 * p + 1], oz = W[3 * p + 2];
+        double vx, vy, vz, wx, wy, wz;
+        if constexpr (Damped) {
+            // local (Cundall) damping -alpha |F| sign(v) and viscous damping -eta m v, per component,
+            // from the velocities before the step; their power at the mid-step velocity is dissipated
+            const double dfx = -alpha * std::abs(fx) * sgn(ux), dfy = -alpha * std::abs(fy) * sgn(uy),
+                         dfz = -alpha * std::abs(fz) * sgn(uz);
+            const double dtx = -alpha * std::abs(tx) * sgn(ox), dty = -alpha * std::abs(ty) * sgn(oy),
+                         dtz = -alpha * std::abs(tz) * sgn(oz);
+            const double vfx = -eta * m * ux, vfy = -eta * m * uy, vfz = -eta * m * uz;
+            const double vtx = -eta * I * ox, vty = -eta * I * oy, vtz = -eta * I * oz;
+            vx = ux + (fx + dfx + vfx) * dt_m;
+            vy = uy + (fy + dfy + vfy) * dt_m;
+            vz = uz + (fz + dfz + vfz) * dt_m;
+            wx = ox + (tx + dtx + vtx) * dt_I;
+            wy = oy + (ty + dty + vty) * dt_I;
+            wz = oz + (tz + dtz + vtz) * dt_I;
+            const double mx = 0.5 * (ux + vx), my = 0.5 * (uy + vy), mz = 0.5 * (uz + vz);
+            const double nx = 0.5 * (ox + wx), ny = 0.5 * (oy + wy), nz = 0.5 * (oz + wz);
+            damp += -((dfx * mx + dfy * my + dfz * mz) + (dtx * nx + dty * ny + dtz * nz));
+            visc += -((vfx * mx + vfy * my + vfz * mz) + (vtx * nx + vty * ny + vtz * nz));
+        } else {
+            vx = ux + fx * dt_m;
+            vy = uy + fy * dt_m;
+            vz = uz + fz * dt_m;
+            wx = ox + tx * dt_I;
+            wy = oy + ty * dt_I;
+            wz = oz + tz * dt_I;
+        }
         V[3 * p] = vx;
         V[3 * p + 1] = vy;
         V[3 * p + 2] = vz;
@@ -88,7 +117,7 @@ inline __attribute__((always_inline)) double run(const ParticleStepArgs& a) {
             }
         }
     }
-    return kin;
+    return {kin, damp, visc};
 }
 
 inline __attribute__((always_inline)) bool nonzero(const double* __restrict a, std::size_t n) {
@@ -103,16 +132,23 @@ inline __attribute__((always_inline)) bool nonzero_bytes(const std::uint8_t* __r
     return bits != 0;
 }
 
-double run_portable(const ParticleStepArgs& a) { return run<2>(a); }
+template <bool D>
+ParticleStepSums run_portable(const ParticleStepArgs& a) {
+    return run<2, D>(a);
+}
 bool nonzero_portable(const double* a, std::size_t n) { return nonzero(a, n); }
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #define STALK_HAVE_X86_VARIANTS 1
-__attribute__((target("avx2,fma"))) double run_avx2(const ParticleStepArgs& a) { return run<4>(a); }
+template <bool D>
+__attribute__((target("avx2,fma"))) ParticleStepSums run_avx2(const ParticleStepArgs& a) {
+    return run<4, D>(a);
+}
 __attribute__((target("avx2,fma"))) bool nonzero_avx2(const double* a, std::size_t n) { return nonzero(a, n); }
-__attribute__((target("avx512f,avx512vl,avx512dq,fma,prefer-vector-width=512"))) double run_avx512(
+template <bool D>
+__attribute__((target("avx512f,avx512vl,avx512dq,fma,prefer-vector-width=512"))) ParticleStepSums run_avx512(
     const ParticleStepArgs& a) {
-    return run<8>(a);
+    return run<8, D>(a);
 }
 #endif
 
@@ -127,16 +163,17 @@ bool any_nonzero(const double* a, std::size_t n) {
     return nonzero_portable(a, n);
 }
 
-double leapfrog_free_particles(const ParticleStepArgs& a) {
+ParticleStepSums leapfrog_free_particles(const ParticleStepArgs& a) {
+    const bool damped = a.local_damping != 0 || a.viscous_damping != 0;
     switch (bond_kernel_isa()) {
 #ifdef STALK_HAVE_X86_VARIANTS
         case BondKernelIsa::Avx512:
-            return run_avx512(a);
+            return damped ? run_avx512<true>(a) : run_avx512<false>(a);
         case BondKernelIsa::Avx2Fma:
-            return run_avx2(a);
+            return damped ? run_avx2<true>(a) : run_avx2<false>(a);
 #endif
         default:
-            return run_portable(a);
+            return damped ? run_portable<true>(a) : run_portable<false>(a);
     }
 }
 

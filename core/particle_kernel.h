@@ -1,5 +1,6 @@
-// Vectorised leapfrog update of free particles (no prescribed DOF, no external loads, no local or
-// viscous damping): the common case of Simulation::integrate(), which keeps the general path.
+// Vectorised leapfrog update of free particles (no prescribed DOF, no external loads; local and
+// viscous damping optional): the common case of Simulation::integrate(), which keeps the general path
+// for chunks with prescribed DOF or external loads.
 //
 // Same instruction-set variants and dispatch as the bond kernel (bond_kernel.h). The caller passes
 // fixed chunks of particles, so which instructions update a particle (vector body or remainder)
@@ -23,11 +24,21 @@ struct ParticleStepArgs {
     double* q = nullptr;        ///< orientation [4n], Eigen coefficient order x, y, z, w
     double dt = 0;
     double gravity[3] = {0, 0, 0};
+    double local_damping = 0;    ///< Cundall alpha: force -alpha |F_k| sign(v_k) per component
+    double viscous_damping = 0;  ///< eta [1/s]: force -eta m v, torque -eta I w
 };
 
-/// v += (f + m g) dt/m, w += t dt/I, x += v dt, q <- normalise(exp(w dt/2) q); returns the kinetic
-/// energy of the range after the update (summed in a fixed order for a given n).
-double leapfrog_free_particles(const ParticleStepArgs& a);
+/// Energy sums of one range, each summed in a fixed order for a given n.
+struct ParticleStepSums {
+    double kinetic = 0;  ///< kinetic energy after the update [J]
+    double damped = 0;   ///< power removed by local damping at the mid-step velocities [W] (>= 0)
+    double viscous = 0;  ///< power removed by viscous damping at the mid-step velocities [W] (>= 0)
+};
+
+/// v += (f + m g + f_d) dt/m, w += (t + t_d) dt/I, x += v dt, q <- normalise(exp(w dt/2) q), with the
+/// damping forces f_d, t_d taken from the velocities before the step (the same law and energy terms as
+/// the general path of Simulation::integrate_range); returns the range's energy sums.
+ParticleStepSums leapfrog_free_particles(const ParticleStepArgs& a);
 
 /// Whether any of a[0..n) is non-zero (-0 counts as zero, NaN as non-zero).
 bool any_nonzero(const double* a, std::size_t n);

@@ -370,10 +370,12 @@ void Simulation::integrate_chunk(std::size_t c, double* sums) {
     const bool dof = any_nonzero(state.dof.data() + p0, m);
     const bool ext = any_nonzero(state.f_external[p0].data(), 3 * m) || any_nonzero(state.t_external[p0].data(), 3 * m);
     const int variant = (dof ? 4 : 0) + (ext ? 2 : 0) + (any_damp ? 1 : 0);
-    if (variant == 0) {  // free particles only: vectorised kernel
+    if (variant <= 1) {  // free particles, damped or not: vectorised kernel
         ParticleStepArgs a;
         a.dt = dt_;
         for (int k = 0; k < 3; ++k) a.gravity[k] = options.gravity[k];
+        a.local_damping = options.local_damping;
+        a.viscous_damping = options.viscous_damping;
         a.n = m;
         a.mass = state.mass.data() + p0;
         a.inertia = state.inertia.data() + p0;
@@ -383,8 +385,12 @@ void Simulation::integrate_chunk(std::size_t c, double* sums) {
         a.v = state.v[p0].data();
         a.w = state.w[p0].data();
         a.q = state.q[p0].coeffs().data();
-        sums[0] = leapfrog_free_particles(a);
-        sums[1] = sums[2] = sums[3] = sums[4] = 0;
+        const ParticleStepSums r = leapfrog_free_particles(a);
+        sums[0] = r.kinetic;
+        sums[1] = 0;
+        sums[2] = r.damped;
+        sums[3] = r.viscous;
+        sums[4] = 0;
     } else {
         (this->*kRanges[variant])(p0, p1, sums);
     }
