@@ -173,10 +173,21 @@ double FitState::total_error() const {
     return errors.empty() ? 0.0 : std::sqrt(s / static_cast<double>(errors.size()));
 }
 
+double FitState::geometric_error() const {
+    double s = 0;
+    for (const TestError& e : errors) s += std::log(std::max(e.error, 1e-12));
+    return errors.empty() ? 0.0 : std::exp(s / static_cast<double>(errors.size()));
+}
+
 void confirm(DiagnosisRound& r) {
     r.delta_bic = r.after.bic - r.before.bic;
     r.delta_aic = r.after.aic - r.before.aic;
-    r.error_improved = r.after.total_error() <= r.before.total_error();
+    // The geometric mean of the per-test errors must not rise: each test counts once and in relative
+    // terms. The errors mix NRMSE (about 0.1) and the cutting z (about 1-5): an RMS over them (the
+    // rule before) was the cutting row's verdict alone and vetoed a refit that brought both curves
+    // 2-4x closer to the data; counting tests that improve vetoed one that brought the cutting work
+    // 3x closer for a 6 % and 20 % loss on the curves.
+    r.error_improved = r.after.geometric_error() <= r.before.geometric_error();
     r.confirmed = r.delta_bic < 0 && r.error_improved;
 }
 
@@ -324,13 +335,21 @@ struct Context {
     }
 
     // ---- Levenberg-Marquardt refit (GSL multifit_nlinear) ----
+    // Fitted vector q: the log-parameter offsets from the start (theta = centre + q) and the gammas in
+    // units of their effect's step. With D = I (Levenberg scaling) GSL's first trust radius is
+    // 0.3 max(1, |q0|): the first step changes a strength by at most 35 % and the radius grows only
+    // while the model's decrease is confirmed. The seed-mean model of brittle bonds is rough on the
+    // scale of a finite-difference step, and an unbounded first Gauss-Newton step (the default "More"
+    // scaling makes the radius proportional to |D theta|, i.e. unbounded) can jump to a far local
+    // minimum (seen: S_S 22 -> 428 MPa in a test whose truth is 20 MPa).
     struct Fit {
         Context* ctx;
         std::vector<std::string> effects;
         std::size_t nt;
+        std::vector<double> centre;  ///< theta at the start of the refit
         ModelPoint point(const gsl_vector* q) const {
             ModelPoint p;
-            for (std::size_t i = 0; i < nt; ++i) p.theta.push_back(gsl_vector_get(q, i));
+            for (std::size_t i = 0; i < nt; ++i) p.theta.push_back(centre[i] + gsl_vector_get(q, i));
             for (std::size_t j = 0; j < effects.size(); ++j)
                 p.effects.emplace_back(effects[j], gsl_vector_get(q, nt + j) * effect_info(effects[j]).step);
             return p;
@@ -362,7 +381,7 @@ struct Context {
             double step = i < fit.nt ? c.opt.theta_step : 1.0;
             const double v = gsl_vector_get(q, i);
             if (i < fit.nt) {
-                if (v + step > c.model.theta_upper[i]) step = -step;
+                if (fit.centre[i] + v + step > c.model.theta_upper[i]) step = -step;
             } else {
                 const EffectInfo& e = effect_info(fit.effects[i - fit.nt]);
                 if ((v + step) * e.step > e.upper) step = -step;
@@ -391,7 +410,7 @@ struct Context {
     FitState refit(const ModelPoint& start_in) {
         const ModelPoint start = clamp(start_in);
         const std::size_t nt = start.theta.size(), ne = start.effects.size(), k = nt + ne, n = rows.size();
-        Fit fit{this, {}, nt};
+        Fit fit{this, {}, nt, start.theta};
         for (const auto& [name, g] : start.effects) fit.effects.push_back(name);
         if (n < k) throw std::runtime_error("diagnose: fewer data rows than parameters to fit");
         gsl_multifit_nlinear_fdf fdf;
@@ -402,9 +421,10 @@ struct Context {
         fdf.p = k;
         fdf.params = &fit;
         gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
+        prm.scale = gsl_multifit_nlinear_scale_levenberg;  // a bounded first step (see Fit)
         gsl_multifit_nlinear_workspace* w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, n, k);
         gsl_vector* q0 = gsl_vector_alloc(k);
-        for (std::size_t i = 0; i < nt; ++i) gsl_vector_set(q0, i, start.theta[i]);
+        for (std::size_t i = 0; i < nt; ++i) gsl_vector_set(q0, i, 0.0);
         for (std::size_t j = 0; j < ne; ++j) gsl_vector_set(q0, nt + j, start.effects[j].second / effect_info(start.effects[j].first).step);
         gsl_multifit_nlinear_init(q0, &fdf, w);
         int info = 0;
@@ -477,7 +497,8 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
     ctx.say("base model: " + std::string(opt.polish ? "refitting the strengths on chi2" : "at the given strengths"));
     FitState current = opt.polish ? ctx.refit(ModelPoint{theta0, {}}) : ctx.state(ModelPoint{theta0, {}}, {});
     d.initial = current;
-    ctx.say("  chi2 " + fmt(current.chi2) + " over " + std::to_string(current.n) + " rows, error " + fmt(current.total_error()));
+    ctx.say("  chi2 " + fmt(current.chi2) + " over " + std::to_string(current.n) + " rows, error (geometric mean over tests) " +
+            fmt(current.geometric_error()));
 
     // 3. rounds of screening and confirmation
     std::vector<EffectInfo> remaining = pool;
@@ -542,7 +563,8 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         confirm(R);
         ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
                 info.unit + ", chi2 " + fmt(R.before.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
-                ", error " + fmt(R.before.total_error()) + " -> " + fmt(R.after.total_error()) +
+                ", error (geometric mean over tests) " + fmt(R.before.geometric_error()) + " -> " +
+                fmt(R.after.geometric_error()) +
                 (R.confirmed ? " (confirmed)" : R.error_improved ? " (not confirmed: BIC)" : " (not confirmed: the error rises)"));
         const bool confirmed = R.confirmed;
         if (confirmed) {

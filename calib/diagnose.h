@@ -107,7 +107,7 @@ struct DiagnoseOptions {
                                         "pith", "tool_friction", "gravity"};  ///< effects screened (empty = all)
     int max_effects = 2;                        ///< rounds at most
     int refit_iterations = 6;                   ///< Levenberg-Marquardt iterations per refit
-    double theta_step = 0.05;                   ///< forward-difference step of theta (log) [-]
+    double theta_step = 0.1;                    ///< forward-difference step of theta (log) [-]; 0.05 stalled the refit (rough seed mean)
     bool polish = true;                         ///< refit theta on chi2 before the first screening
     double noise_floor = 1e-3;                  ///< sd floor, fraction of the test's largest |y_m|
     int mc_draws = 20000;                       ///< draws of the family-wise adjustment
@@ -138,13 +138,15 @@ struct FitState {
     std::vector<TestError> errors;
     std::vector<ResidualStats> residual_stats;  ///< per test, pointwise-whitened (sigma = sqrt(Sigma_ii))
     double total_error() const;                 ///< RMS of the per-test errors
+    double geometric_error() const;             ///< geometric mean of the per-test errors (the confirmation rule's)
 };
 
 struct CandidateScore {
     std::string effect;
     double step = 0;
     double z = 0, lm = 0;          ///< score against the nominal Sigma, and its square
-    double dispersion = 1, t = 0;  ///< noise scale estimated from the residual, t = z / sqrt(dispersion)
+    double dispersion = 1, t = 0;  ///< noise level estimated from the residual (see score_candidates), t = z / sqrt(dispersion)
+    double dof = 0;                ///< degrees of freedom of t
     double p = 1, p_adjusted = 1;
     int rank = 0;
     double unabsorbed = 0;    ///< |w~| / |w|: the part of the signature the strengths cannot absorb
@@ -161,7 +163,7 @@ struct DiagnosisRound {
     std::vector<CandidateScore> candidates;  ///< in rank order
     std::string chosen;                      ///< "" = nothing significant
     bool confirmed = false;    ///< delta_bic < 0 and error_improved
-    bool error_improved = false;  ///< after.total_error() <= before.total_error()
+    bool error_improved = false;  ///< after.geometric_error() <= before.geometric_error()
     double delta_bic = 0, delta_aic = 0;
     FitState after;
 };

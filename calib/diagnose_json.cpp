@@ -32,7 +32,7 @@ nlohmann::json state_json(const FitState& s, const std::vector<std::string>& the
     for (double t : s.theta) strengths.push_back(std::exp(t));
     return {{"theta", th},         {"parameters", strengths}, {"effects", eff},   {"chi2", s.chi2},
             {"rows", s.n},         {"fitted_parameters", s.k}, {"bic", s.bic},     {"aic", s.aic},
-            {"errors", errs},      {"total_error", s.total_error()}, {"residual", res}, {"model_mean", s.mean},
+            {"errors", errs},      {"total_error", s.total_error()}, {"geometric_error", s.geometric_error()}, {"residual", res}, {"model_mean", s.mean},
             {"model_mean_se", s.mean_se}, {"whitened_residual", s.whitened}};
 }
 }  // namespace
@@ -44,7 +44,7 @@ nlohmann::json to_json(const Diagnosis& d) {
         nlohmann::json cands = nlohmann::json::array();
         for (const CandidateScore& c : r.candidates)
             cands.push_back({{"effect", c.effect}, {"rank", c.rank},       {"score_z", c.z}, {"score_t", c.t},
-                             {"dispersion", c.dispersion},
+                             {"dispersion", c.dispersion}, {"dof", c.dof},
                              {"lm", c.lm},         {"p", c.p},             {"p_adjusted", c.p_adjusted},
                              {"unabsorbed", c.unabsorbed}, {"gamma_linear", c.gamma_linear}, {"step", c.step},
                              {"unit", effect_info(c.effect).unit}, {"one_sided", effect_info(c.effect).one_sided()},

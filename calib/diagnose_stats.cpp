@@ -90,24 +90,54 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
     }
     Eigen::VectorXd zt = z;  // the residual the fitted parameters cannot remove
     if (Q.cols() > 0) zt -= Q * (Q.transpose() * z);
+    const Eigen::Index n = z.size(), m = static_cast<Eigen::Index>(S.cols());
+    // The candidates' signatures with the fitted directions projected out, whitened.
+    Eigen::MatrixXd Wt(n, m);
+    for (Eigen::Index j = 0; j < m; ++j) {
+        Eigen::VectorXd w = llt.matrixL().solve(S.col(j));
+        if (Q.cols() > 0) w -= Q * (Q.transpose() * w);
+        Wt.col(j) = w;
+    }
+    // The noise level: what is left of the residual after the fitted directions and the span of all
+    // candidate signatures (the largest model), on n - p - rank(W) degrees of freedom. Under "no
+    // effect" each projected score is independent of it, so t_j = z_j / s is exactly Student-t; with
+    // several effects present their structure does not inflate the noise level the first one is
+    // tested against (a dispersion per candidate, from the residual without that one candidate, did:
+    // two hidden effects hid each other). Too few rows left (< kMinDof): the residual without the
+    // candidate alone, on n - p - 1.
+    constexpr double kMinDof = 5;
+    double shared_dispersion = -1, shared_dof = 0;
+    if (m > 0) {
+        Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qw(Wt);
+        qw.setThreshold(1e-10);
+        const Eigen::Index rw = qw.rank();
+        const double dof_full = static_cast<double>(n - Q.cols() - rw);
+        if (dof_full >= kMinDof) {
+            const Eigen::MatrixXd Qw = Eigen::MatrixXd(qw.householderQ()).leftCols(rw);
+            const Eigen::VectorXd zf = zt - Qw * (Qw.transpose() * zt);
+            shared_dispersion = std::max(1e-12, zf.squaredNorm() / dof_full);
+            shared_dof = dof_full;
+        }
+    }
     const double zt2 = zt.squaredNorm();
-    const double dof = static_cast<double>(z.size() - Q.cols() - 1);
+    const double dof_single = static_cast<double>(n - Q.cols() - 1);
+    const double dof = shared_dispersion > 0 ? shared_dof : dof_single;
     std::vector<CandidateScore> out;
-    for (Eigen::Index j = 0; j < S.cols(); ++j) {
+    for (Eigen::Index j = 0; j < m; ++j) {
         CandidateScore c;
         c.effect = effects[j].name;
         c.step = effects[j].step;
         c.sensitivity.assign(S.col(j).data(), S.col(j).data() + S.rows());
         const Eigen::VectorXd w = llt.matrixL().solve(S.col(j));
-        Eigen::VectorXd wt = w;
-        if (Q.cols() > 0) wt -= Q * (Q.transpose() * w);
+        const Eigen::VectorXd& wt = Wt.col(j);
         const double nw = w.norm(), nwt = wt.norm();
         c.unabsorbed = nw > 0 ? nwt / nw : 0.0;
         if (nwt > 1e-12 * std::max(1.0, nw) && c.unabsorbed > 1e-6) {
             c.z = wt.dot(z) / nwt;
             c.lm = c.z * c.z;
-            // the noise level from the data: what is left after the fitted directions and the candidate
-            c.dispersion = dof > 0 ? std::max(1e-12, (zt2 - c.lm) / dof) : 1.0;
+            c.dispersion = shared_dispersion > 0 ? shared_dispersion
+                                                 : (dof_single > 0 ? std::max(1e-12, (zt2 - c.lm) / dof_single) : 1.0);
+            c.dof = dof;
             c.t = c.z / std::sqrt(c.dispersion);
             c.p = effects[j].one_sided() ? gsl_cdf_tdist_Q(c.t, dof) : 2.0 * gsl_cdf_tdist_Q(std::abs(c.t), dof);
             c.gamma_linear = wt.dot(z) / (nwt * nwt);
@@ -115,14 +145,12 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
         out.push_back(std::move(c));
     }
     // Family-wise adjustment by the distribution of the smallest p under "no effect": the scores are
-    // jointly normal with correlations w~_i.w~_j/(|w~_i||w~_j|); simulated with a seeded generator.
-    const Eigen::Index m = static_cast<Eigen::Index>(out.size());
-    Eigen::MatrixXd Wn = Eigen::MatrixXd::Zero(r.size(), m);
-    for (Eigen::Index j = 0; j < m; ++j) {
-        Eigen::VectorXd wt = llt.matrixL().solve(S.col(j));
-        if (Q.cols() > 0) wt -= Q * (Q.transpose() * wt);
-        if (out[j].lm > 0 || out[j].z != 0) Wn.col(j) = wt.normalized();
-    }
+    // jointly normal with correlations w~_i.w~_j/(|w~_i||w~_j|) and share one noise level, so the t's
+    // are z's divided by one common sqrt(chi2_dof / dof) (a shared dispersion; with per-candidate
+    // dispersions, approximately); simulated with a seeded generator.
+    Eigen::MatrixXd Wn = Eigen::MatrixXd::Zero(n, m);
+    for (Eigen::Index j = 0; j < m; ++j)
+        if (out[j].lm > 0 || out[j].z != 0) Wn.col(j) = Wt.col(j).normalized();
     const Eigen::MatrixXd Rz = Wn.transpose() * Wn;
     const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Rz);
     const Eigen::MatrixXd A = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
@@ -132,11 +160,12 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
     Eigen::VectorXd u(m);
     for (int d = 0; d < mc_draws; ++d) {
         for (Eigen::Index j = 0; j < m; ++j) u(j) = gsl_ran_gaussian_ziggurat(rng, 1.0);
-        const Eigen::VectorXd zz = A * u;
+        const double scale = dof > 0 ? std::sqrt(gsl_ran_chisq(rng, dof) / dof) : 1.0;
+        const Eigen::VectorXd tt = A * u / scale;
         double mp = 1;
         for (Eigen::Index j = 0; j < m; ++j) {
             if (Wn.col(j).squaredNorm() == 0) continue;
-            const double pj = effects[j].one_sided() ? gsl_cdf_ugaussian_Q(zz(j)) : 2.0 * gsl_cdf_ugaussian_Q(std::abs(zz(j)));  // dof >> 1: t ~ normal
+            const double pj = effects[j].one_sided() ? gsl_cdf_tdist_Q(tt(j), dof) : 2.0 * gsl_cdf_tdist_Q(std::abs(tt(j)), dof);
             mp = std::min(mp, pj);
         }
         min_p[static_cast<std::size_t>(d)] = mp;

@@ -140,7 +140,7 @@ StudyConfig all_changed() {
     g.candidates = {"seating", "bond_damping", "softening", "pith", "tool_friction", "gravity", "compliance"};  // rotated
     g.max_effects = 1;
     g.refit_iterations = 3;
-    g.theta_step = 0.1;
+    g.theta_step = 0.08;
     g.polish = false;
     g.noise_floor = 0.01;
     g.mc_draws = 500;

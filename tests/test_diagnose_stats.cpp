@@ -255,28 +255,36 @@ TEST_CASE("null data: the false-alarm rate of the whole loop is near alpha", "[d
 }
 
 TEST_CASE("an effect is confirmed only when BIC falls and the per-test error does not rise", "[diagnose]") {
-    auto state = [](double bic, double e_bend, double e_cut) {
+    auto state = [](double bic, double e_bend, double e_comp, double e_cut) {
         FitState s;
         s.bic = bic;
         s.aic = bic - 1;
-        s.errors = {TestError{"bending", e_bend}, TestError{"cutting", e_cut}};
+        s.errors = {TestError{"bending", e_bend}, TestError{"compression", e_comp}, TestError{"cutting", e_cut}};
         return s;
     };
     DiagnosisRound r;
-    r.before = state(100.0, 0.30, 0.40);  // total error sqrt((0.09 + 0.16) / 2) = 0.3536
-    r.after = state(90.0, 0.10, 0.20);
+    r.before = state(100.0, 0.30, 0.40, 3.0);  // geometric mean (0.3 * 0.4 * 3)^(1/3) = 0.7114
+    r.after = state(90.0, 0.10, 0.20, 2.0);
     confirm(r);
     CHECK(r.delta_bic == -10.0);
     CHECK(r.error_improved);
     CHECK(r.confirmed);
-    // BIC falls but one test moves away from the data more than the other comes closer (0.3606 > 0.3536)
-    r.after = state(90.0, 0.05, 0.51);
+    // both curves 2x closer, the cutting work 2x further (in z): the geometric mean falls; the RMS
+    // of the rule before (dominated by the cutting z) would have rejected it, 1.756 -> 3.47.
+    r.after = state(90.0, 0.15, 0.19, 6.0);  // (0.15 * 0.19 * 6)^(1/3) = 0.5550
+    confirm(r);
+    CHECK(r.error_improved);
+    CHECK(r.confirmed);
+    // BIC falls but one test moves away from the data more than the others come closer:
+    // (0.29 * 0.39 * 6.3)^(1/3) = 0.8932 > 0.7114
+    r.after = state(90.0, 0.29, 0.39, 6.3);
     confirm(r);
     CHECK_FALSE(r.error_improved);
     CHECK_FALSE(r.confirmed);
     // the error falls but BIC does not (the extra parameter costs more than it explains)
-    r.after = state(100.5, 0.29, 0.39);
+    r.after = state(100.5, 0.29, 0.39, 2.9);
     confirm(r);
     CHECK(r.error_improved);
     CHECK_FALSE(r.confirmed);
+    CHECK(r.before.geometric_error() == Approx(std::cbrt(0.3 * 0.4 * 3.0)).epsilon(1e-14));
 }
