@@ -173,10 +173,17 @@ double FitState::total_error() const {
     return errors.empty() ? 0.0 : std::sqrt(s / static_cast<double>(errors.size()));
 }
 
-double FitState::geometric_error() const {
+double FitState::geometric_error(const std::string& acts_on) const {
     double s = 0;
-    for (const TestError& e : errors) s += std::log(std::max(e.error, 1e-12));
-    return errors.empty() ? 0.0 : std::exp(s / static_cast<double>(errors.size()));
+    int n = 0;
+    // an error counts at no less than its own standard error: below it, "closer" is seed noise (a
+    // cutting z of 0.01 would otherwise veto any later refit)
+    for (const TestError& e : errors)
+        if (acts_on.empty() || acts_on.find(e.test) != std::string::npos) {
+            s += std::log(std::max({e.error, e.error_se, 1e-12}));
+            ++n;
+        }
+    return n == 0 ? 0.0 : std::exp(s / n);
 }
 
 void confirm(DiagnosisRound& r) {
@@ -187,7 +194,15 @@ void confirm(DiagnosisRound& r) {
     // rule before) was the cutting row's verdict alone and vetoed a refit that brought both curves
     // 2-4x closer to the data; counting tests that improve vetoed one that brought the cutting work
     // 3x closer for a 6 % and 20 % loss on the curves.
-    r.error_improved = r.after.geometric_error() <= r.before.geometric_error();
+    //
+    // Over the tests the chosen effect acts on (EffectInfo::acts_on; all tests when none is named): a
+    // test it does not act on changes only through the refitted strengths, and with a second effect
+    // still missing that change can go either way (two hidden effects, compliance and pith: compliance
+    // brought bending and compression 2.5x closer while the strengths, compensating the missing pith,
+    // moved the cutting work from 0.04 to 7.7 sd; the pith, found next, brought it back). The report
+    // shows every test before and after.
+    const std::string acts_on = r.chosen.empty() ? std::string() : effect_info(r.chosen).acts_on;
+    r.error_improved = r.after.geometric_error(acts_on) <= r.before.geometric_error(acts_on);
     r.confirmed = r.delta_bic < 0 && r.error_improved;
 }
 
@@ -334,24 +349,26 @@ struct Context {
         return s;
     }
 
-    // ---- Levenberg-Marquardt refit (GSL multifit_nlinear) ----
-    // Fitted vector q: the log-parameter offsets from the start (theta = centre + q) and the gammas in
-    // units of their effect's step. With D = I (Levenberg scaling) GSL's first trust radius is
-    // 0.3 max(1, |q0|): the first step changes a strength by at most 35 % and the radius grows only
-    // while the model's decrease is confirmed. The seed-mean model of brittle bonds is rough on the
-    // scale of a finite-difference step, and an unbounded first Gauss-Newton step (the default "More"
-    // scaling makes the radius proportional to |D theta|, i.e. unbounded) can jump to a far local
-    // minimum (seen: S_S 22 -> 428 MPa in a test whose truth is 20 MPa).
+    // ---- trust-region refit (GSL multifit_nlinear, dogleg) ----
+    // Fitted vector q: offsets from the start, the log strengths in log units (theta = centre + q) and
+    // the gammas in units of their effect's step (gamma = gamma_centre + q step), so q0 = 0. With unit
+    // scaling (D = I) GSL's first trust radius is 0.3 max(1, |D q0|) = 0.3, and the dogleg step honours
+    // it (GSL's Levenberg-Marquardt step does not look at the radius): the first step changes a
+    // strength by at most 35 %, and the radius grows only while the predicted decrease is confirmed.
+    // The seed mean of brittle bonds is rough on the scale of a finite-difference step, and an
+    // unbounded first step jumped to a far local minimum (S_S 22 -> 428 MPa in a test whose truth is
+    // 20 MPa).
     struct Fit {
         Context* ctx;
         std::vector<std::string> effects;
         std::size_t nt;
-        std::vector<double> centre;  ///< theta at the start of the refit
+        std::vector<double> centre;        ///< theta at the start of the refit
+        std::vector<double> gamma_centre;  ///< the gammas at the start [effect unit]
+        double gamma(std::size_t j, double qj) const { return gamma_centre[j] + qj * effect_info(effects[j]).step; }
         ModelPoint point(const gsl_vector* q) const {
             ModelPoint p;
             for (std::size_t i = 0; i < nt; ++i) p.theta.push_back(centre[i] + gsl_vector_get(q, i));
-            for (std::size_t j = 0; j < effects.size(); ++j)
-                p.effects.emplace_back(effects[j], gsl_vector_get(q, nt + j) * effect_info(effects[j]).step);
+            for (std::size_t j = 0; j < effects.size(); ++j) p.effects.emplace_back(effects[j], gamma(j, gsl_vector_get(q, nt + j)));
             return p;
         }
     };
@@ -384,7 +401,7 @@ struct Context {
                 if (fit.centre[i] + v + step > c.model.theta_upper[i]) step = -step;
             } else {
                 const EffectInfo& e = effect_info(fit.effects[i - fit.nt]);
-                if ((v + step) * e.step > e.upper) step = -step;
+                if (fit.gamma(i - fit.nt, v + step) > e.upper) step = -step;
             }
             gsl_vector_set(qq, i, v + step);
             pts.push_back(fit.point(qq));
@@ -406,12 +423,15 @@ struct Context {
         return GSL_SUCCESS;
     }
 
-    /// Refit theta and the gammas of `start` by Levenberg-Marquardt; returns the state at the optimum.
+    /// Refit theta and the gammas of `start` by the dogleg trust-region method; returns the state at the optimum.
     FitState refit(const ModelPoint& start_in) {
         const ModelPoint start = clamp(start_in);
         const std::size_t nt = start.theta.size(), ne = start.effects.size(), k = nt + ne, n = rows.size();
-        Fit fit{this, {}, nt, start.theta};
-        for (const auto& [name, g] : start.effects) fit.effects.push_back(name);
+        Fit fit{this, {}, nt, start.theta, {}};
+        for (const auto& [name, g] : start.effects) {
+            fit.effects.push_back(name);
+            fit.gamma_centre.push_back(g);
+        }
         if (n < k) throw std::runtime_error("diagnose: fewer data rows than parameters to fit");
         gsl_multifit_nlinear_fdf fdf;
         fdf.f = f_cb;
@@ -421,11 +441,11 @@ struct Context {
         fdf.p = k;
         fdf.params = &fit;
         gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
-        prm.scale = gsl_multifit_nlinear_scale_levenberg;  // a bounded first step (see Fit)
+        prm.scale = gsl_multifit_nlinear_scale_levenberg;  // D = I: a first step of at most 0.3 (see Fit)
+        prm.trs = gsl_multifit_nlinear_trs_dogleg;
         gsl_multifit_nlinear_workspace* w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, n, k);
         gsl_vector* q0 = gsl_vector_alloc(k);
-        for (std::size_t i = 0; i < nt; ++i) gsl_vector_set(q0, i, 0.0);
-        for (std::size_t j = 0; j < ne; ++j) gsl_vector_set(q0, nt + j, start.effects[j].second / effect_info(start.effects[j].first).step);
+        gsl_vector_set_zero(q0);
         gsl_multifit_nlinear_init(q0, &fdf, w);
         int info = 0;
         const int status = gsl_multifit_nlinear_driver(static_cast<std::size_t>(opt.refit_iterations), 1e-3, 1e-8, 1e-6,
@@ -563,8 +583,8 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         confirm(R);
         ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
                 info.unit + ", chi2 " + fmt(R.before.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
-                ", error (geometric mean over tests) " + fmt(R.before.geometric_error()) + " -> " +
-                fmt(R.after.geometric_error()) +
+                ", error (geometric mean over " + info.acts_on + ") " + fmt(R.before.geometric_error(info.acts_on)) +
+                " -> " + fmt(R.after.geometric_error(info.acts_on)) +
                 (R.confirmed ? " (confirmed)" : R.error_improved ? " (not confirmed: BIC)" : " (not confirmed: the error rises)"));
         const bool confirmed = R.confirmed;
         if (confirmed) {

@@ -26,21 +26,27 @@
 // projected out: w~_j = (I - X (X^T X)^-1 X^T) w_j. Z_j = w~_j^T z / |w~_j| is N(0,1) under "no
 // effect" (given q minimises chi2) if Sigma is right; LM_j = Z_j^2. Sigma's shape comes from the
 // model's seed covariance but its scale may be off (the model's scatter is not the real scatter), so
-// the scale is estimated from the data: phi_j = (|z~|^2 - LM_j)/(n - p - 1), the residual left after
-// the fitted directions (p of them) and the candidate, and t_j = Z_j / sqrt(phi_j) ~ t(n - p - 1)
-// (a quasi-score test). p: one-sided Q_t(t_j) when only gamma > 0 is physical, else two-sided. The family of m candidates of a round is tested at level alpha: p_adj
+// the scale is estimated from the data: phi = |z^|^2/(n - p - m), z^ the residual left after the
+// fitted directions (rank p) and the span of all m candidate signatures (rank m), and
+// t_j = Z_j / sqrt(phi) ~ t(n - p - m) exactly under "no effect" (Z_j is independent of z^), also
+// when other effects are present (a quasi-score test). Fewer than 5 dof: phi_j = (|z~|^2 - LM_j)/
+// (n - p - 1), the residual after the fitted directions and the candidate alone. p: one-sided Q_t(t_j) when only gamma > 0 is physical, else two-sided. The family of m candidates of a round is tested at level alpha: p_adj
 // is the probability under "no effect" that the smallest of the m p-values is at most p (the Z_j
-// are jointly normal with correlations w~_i.w~_j / |w~_i||w~_j|; mc_draws seeded draws). Unlike
+// are jointly normal with correlations w~_i.w~_j / |w~_i||w~_j| and share phi, drawn as one
+// chi2/dof per draw; mc_draws seeded draws). Unlike
 // Bonferroni this stays exact when candidates look alike. Rank: by p (ties: by LM).
 //
 // Confirmation: the best candidate with p_adj < alpha is added; theta and all active gammas are
-// refitted by Levenberg-Marquardt on z (GSL multifit_nlinear, trust region; forward-difference
-// Jacobian with the screening steps, evaluated as one parallel batch), starting from gamma's
+// refitted on z by a trust-region method (GSL multifit_nlinear, dogleg, unit scaling of offsets from
+// the start, first step <= 0.3; forward-difference Jacobian with the screening steps, evaluated as
+// one parallel batch), starting from gamma's
 // one-step estimate w~^T z / w~^T w~. Information criteria with Sigma known up to its scale (the
 // scale profiled out): BIC = n ln(chi2/n) + k ln n, AIC = n ln(chi2/n) + 2k (k fitted parameters,
-// n rows). The effect is confirmed when BIC falls and the per-test error (RMS of the tests' NRMSE and
-// cutting z) does not rise: chi2 weights rows by the whitened noise, so a refit can lower BIC while
-// moving the curves away from the data where the noise is large (seen with gravity). Rounds repeat
+// n rows). The effect is confirmed when BIC falls and the geometric mean of the per-test errors
+// (NRMSE per curve, cutting z; each at least its standard error) over the tests the effect acts on
+// does not rise: chi2 weights rows by
+// the whitened noise, so a refit can lower BIC while moving the curves away from the data where the
+// noise is large (seen with gravity). Rounds repeat
 // while a significant candidate remains, up to max_effects; none significant: "no effect found".
 // Uncertainty of gamma: sqrt of the diagonal of (J^T J)^-1 at the refit's optimum, times
 // max(1, sqrt(chi2/(n-k))).
@@ -106,7 +112,7 @@ struct DiagnoseOptions {
     std::vector<std::string> candidates{"compliance", "seating", "bond_damping", "softening",
                                         "pith", "tool_friction", "gravity"};  ///< effects screened (empty = all)
     int max_effects = 2;                        ///< rounds at most
-    int refit_iterations = 6;                   ///< Levenberg-Marquardt iterations per refit
+    int refit_iterations = 6;                   ///< trust-region iterations per refit
     double theta_step = 0.1;                    ///< forward-difference step of theta (log) [-]; 0.05 stalled the refit (rough seed mean)
     bool polish = true;                         ///< refit theta on chi2 before the first screening
     double noise_floor = 1e-3;                  ///< sd floor, fraction of the test's largest |y_m|
@@ -138,7 +144,9 @@ struct FitState {
     std::vector<TestError> errors;
     std::vector<ResidualStats> residual_stats;  ///< per test, pointwise-whitened (sigma = sqrt(Sigma_ii))
     double total_error() const;                 ///< RMS of the per-test errors
-    double geometric_error() const;             ///< geometric mean of the per-test errors (the confirmation rule's)
+    /// Geometric mean of the per-test errors (each at least its standard error) over the tests named in
+    /// `acts_on` (a list such as EffectInfo::acts_on; empty = all): the confirmation rule's measure.
+    double geometric_error(const std::string& acts_on = "") const;
 };
 
 struct CandidateScore {
@@ -163,7 +171,7 @@ struct DiagnosisRound {
     std::vector<CandidateScore> candidates;  ///< in rank order
     std::string chosen;                      ///< "" = nothing significant
     bool confirmed = false;    ///< delta_bic < 0 and error_improved
-    bool error_improved = false;  ///< after.geometric_error() <= before.geometric_error()
+    bool error_improved = false;  ///< geometric_error over the chosen effect's tests does not rise
     double delta_bic = 0, delta_aic = 0;
     FitState after;
 };

@@ -108,7 +108,10 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
     constexpr double kMinDof = 5;
     double shared_dispersion = -1, shared_dof = 0;
     if (m > 0) {
-        Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qw(Wt);
+        Eigen::MatrixXd Wu = Eigen::MatrixXd::Zero(n, m);  // unit columns: a scale-free rank
+        for (Eigen::Index j = 0; j < m; ++j)
+            if (Wt.col(j).norm() > 0) Wu.col(j) = Wt.col(j).normalized();
+        Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qw(Wu);
         qw.setThreshold(1e-10);
         const Eigen::Index rw = qw.rank();
         const double dof_full = static_cast<double>(n - Q.cols() - rw);
@@ -139,7 +142,9 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
                                                  : (dof_single > 0 ? std::max(1e-12, (zt2 - c.lm) / dof_single) : 1.0);
             c.dof = dof;
             c.t = c.z / std::sqrt(c.dispersion);
-            c.p = effects[j].one_sided() ? gsl_cdf_tdist_Q(c.t, dof) : 2.0 * gsl_cdf_tdist_Q(std::abs(c.t), dof);
+            const double tq = effects[j].one_sided() ? c.t : std::abs(c.t);
+            const double q = dof > 0 ? gsl_cdf_tdist_Q(tq, dof) : gsl_cdf_ugaussian_Q(tq);
+            c.p = effects[j].one_sided() ? q : 2.0 * q;
             c.gamma_linear = wt.dot(z) / (nwt * nwt);
         }
         out.push_back(std::move(c));
@@ -165,7 +170,9 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
         double mp = 1;
         for (Eigen::Index j = 0; j < m; ++j) {
             if (Wn.col(j).squaredNorm() == 0) continue;
-            const double pj = effects[j].one_sided() ? gsl_cdf_tdist_Q(tt(j), dof) : 2.0 * gsl_cdf_tdist_Q(std::abs(tt(j)), dof);
+            const double q = dof > 0 ? gsl_cdf_tdist_Q(effects[j].one_sided() ? tt(j) : std::abs(tt(j)), dof)
+                                     : gsl_cdf_ugaussian_Q(effects[j].one_sided() ? tt(j) : std::abs(tt(j)));
+            const double pj = effects[j].one_sided() ? q : 2.0 * q;
             mp = std::min(mp, pj);
         }
         min_p[static_cast<std::size_t>(d)] = mp;

@@ -164,7 +164,7 @@ bool any_nonzero(const double* a, std::size_t n) {
 }
 
 ParticleStepSums leapfrog_free_particles(const ParticleStepArgs& a) {
-    const bool damped = a.local_damping != 0 || a.viscous_damping != 0;
+    const bool damped = a.local_damping > 0 || a.viscous_damping > 0;  // as Simulation::integrate_chunk
     switch (bond_kernel_isa()) {
 #ifdef STALK_HAVE_X86_VARIANTS
         case BondKernelIsa::Avx512:

@@ -31,8 +31,8 @@ struct ParticleStepArgs {
 /// Energy sums of one range, each summed in a fixed order for a given n.
 struct ParticleStepSums {
     double kinetic = 0;  ///< kinetic energy after the update [J]
-    double damped = 0;   ///< power removed by local damping at the mid-step velocities [W] (>= 0)
-    double viscous = 0;  ///< power removed by viscous damping at the mid-step velocities [W] (>= 0)
+    double damped = 0;   ///< power removed by local damping at the mid-step velocities [W] (negative in a step that reverses a velocity)
+    double viscous = 0;  ///< power removed by viscous damping at the mid-step velocities [W]
 };
 
 /// v += (f + m g + f_d) dt/m, w += (t + t_d) dt/I, x += v dt, q <- normalise(exp(w dt/2) q), with the

@@ -287,4 +287,17 @@ TEST_CASE("an effect is confirmed only when BIC falls and the per-test error doe
     CHECK(r.error_improved);
     CHECK_FALSE(r.confirmed);
     CHECK(r.before.geometric_error() == Approx(std::cbrt(0.3 * 0.4 * 3.0)).epsilon(1e-14));
+    // over the tests the chosen effect acts on: compliance acts on bending and compression, so a cutting
+    // z that the refitted strengths moved from 3 to 30 does not veto it; named, it would
+    r.after = state(90.0, 0.15, 0.20, 30.0);  // all tests: (0.15 * 0.2 * 30)^(1/3) = 0.965 > 0.711
+    confirm(r);
+    CHECK_FALSE(r.confirmed);
+    r.chosen = "compliance";  // bending, compression: sqrt(0.15 * 0.2) = 0.173 < sqrt(0.3 * 0.4) = 0.346
+    confirm(r);
+    CHECK(r.error_improved);
+    CHECK(r.confirmed);
+    CHECK(r.after.geometric_error(effect_info("compliance").acts_on) == Approx(std::sqrt(0.15 * 0.2)).epsilon(1e-14));
+    // an error below its own standard error counts as its standard error
+    r.before.errors[2].error_se = 5.0;
+    CHECK(r.before.geometric_error() == Approx(std::cbrt(0.3 * 0.4 * 5.0)).epsilon(1e-14));
 }

@@ -2,9 +2,11 @@
 // against the integrator's law written out here per particle, scalar and in the order of the general
 // path (Simulation::integrate_range): random forces, torques and velocities of both signs and zeros,
 // with and without local and viscous damping, small and large rotation angles, every instruction-set
-// variant the CPU supports; plus one closed-form case of the damping power.
+// variant the CPU supports; plus one closed-form case of the damping power and a damped free fall
+// through the Simulation (the kernel's sums booked in the energy account).
 #include "core/bond_kernel.h"
 #include "core/particle_kernel.h"
+#include "core/simulation.h"
 
 #include <catch2/catch.hpp>
 
@@ -21,7 +23,7 @@ struct Particles {
     std::vector<double> m, I, f, t, x, v, w, q;
 };
 
-Particles make(std::size_t n, std::uint64_t seed, double omega_scale) {
+Particles make(std::size_t n, std::uint64_t seed, double omega_scale, double torque_scale) {
     std::mt19937_64 rng(seed);
     std::uniform_real_distribution<double> U(-1.0, 1.0);
     Particles p;
@@ -33,7 +35,7 @@ Particles make(std::size_t n, std::uint64_t seed, double omega_scale) {
             // every fifth component exactly zero: sign(0) = 0 is a case of the damping law
             const bool zero = (i * 3 + k) % 5 == 0;
             p.f.push_back(zero ? 0.0 : 10 * U(rng));
-            p.t.push_back(1e-3 * U(rng));
+            p.t.push_back(torque_scale * U(rng));
             p.x.push_back(1e-2 * U(rng));
             p.v.push_back(zero ? 0.0 : U(rng));
             p.w.push_back((i * 3 + k) % 7 == 0 ? 0.0 : omega_scale * U(rng));
@@ -45,9 +47,11 @@ Particles make(std::size_t n, std::uint64_t seed, double omega_scale) {
     return p;
 }
 
-/// The law of Simulation::integrate_range for free particles, one particle at a time.
-ParticleStepSums reference(Particles& p, double dt, const double g[3], double alpha, double eta) {
+/// The law of Simulation::integrate_range for free particles, one particle at a time; `scale` gets
+/// the sums of the magnitudes of the terms (the round-off scale of sums that cancel).
+ParticleStepSums reference(Particles& p, double dt, const double g[3], double alpha, double eta, ParticleStepSums& scale) {
     ParticleStepSums s;
+    scale = ParticleStepSums{};
     auto sgn = [](double u) { return u > 0 ? 1.0 : (u < 0 ? -1.0 : 0.0); };
     for (std::size_t i = 0; i < p.m.size(); ++i) {
         const double m = p.m[i], I = p.I[i];
@@ -59,13 +63,15 @@ ParticleStepSums reference(Particles& p, double dt, const double g[3], double al
             Td[k] = -alpha * std::abs(T) * sgn(wo);
             Fv[k] = -eta * m * vo;
             Tv[k] = -eta * I * wo;
-            vn[k] = vo + (F + Fd[k] + Fv[k]) * dt / m;
-            wn[k] = wo + (T + Td[k] + Tv[k]) * dt / I;
+            vn[k] = vo + (F + Fd[k] + Fv[k]) * (dt / m);
+            wn[k] = wo + (T + Td[k] + Tv[k]) * (dt / I);
         }
         for (int k = 0; k < 3; ++k) {
             const double vm = 0.5 * (p.v[3 * i + k] + vn[k]), wm = 0.5 * (p.w[3 * i + k] + wn[k]);
             s.damped -= Fd[k] * vm + Td[k] * wm;
             s.viscous -= Fv[k] * vm + Tv[k] * wm;
+            scale.damped += std::abs(Fd[k] * vm) + std::abs(Td[k] * wm);
+            scale.viscous += std::abs(Fv[k] * vm) + std::abs(Tv[k] * wm);
             p.v[3 * i + k] = vn[k];
             p.w[3 * i + k] = wn[k];
             p.x[3 * i + k] += vn[k] * dt;
@@ -104,9 +110,14 @@ ParticleStepSums kernel(Particles& p, double dt, const double g[3], double alpha
     return leapfrog_free_particles(a);
 }
 
-double max_rel(const std::vector<double>& a, const std::vector<double>& b, double floor) {
+/// Largest error of `got` against `ref`, each relative to the size of the step's operands:
+/// |before| + |ref - before| (a step that nearly cancels the old value keeps its absolute accuracy).
+double max_rel(const std::vector<double>& got, const std::vector<double>& ref, const std::vector<double>& before) {
     double e = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) e = std::max(e, std::abs(a[i] - b[i]) / std::max(std::abs(b[i]), floor));
+    for (std::size_t i = 0; i < got.size(); ++i) {
+        const double scale = std::abs(before[i]) + std::abs(ref[i] - before[i]);
+        e = std::max(e, std::abs(got[i] - ref[i]) / std::max(scale, 1e-300));
+    }
     return e;
 }
 
@@ -123,31 +134,36 @@ TEST_CASE("the vectorised leapfrog step agrees with the integrator's law, damped
     const double dt = 1e-6;
     // Tolerance: the kernel contracts products into FMAs and the cos/sin series (used while
     // |w| dt/2 < 0.01) differs from std::cos/std::sin by h^6/720 < 2e-15 at h = 0.01; each value is a
-    // few operations deep, so agreement to 1e-13 relative (to a floor of the variable's scale) is
-    // round-off; a wrong sign or a missing damping term would show at 1e-2 or more.
+    // few operations deep, so agreement to 1e-13 relative to the size of its step's operands is
+    // round-off; a wrong sign or a missing damping term shows at 1e-2 or more (a sign flipped in one
+    // component failed 64 of these checks).
     constexpr double kTol = 1e-13;
-    // omega_scale 1 rad/s: every particle takes the series branch; 5e4 rad/s: |w| dt/2 up to 0.025,
-    // so chunks mix the series and the exact branch.
-    for (double omega : {1.0, 5e4})
+    // (omega, torque scale): 1 rad/s and torques that change w by < 1e-2 rad/s per step: every
+    // particle stays in the series branch (the all-series vector loop); 5e4 rad/s and torques changing
+    // w by up to ~1e4 rad/s: |w| dt/2 up to ~0.03, chunks mix the series and the exact branch.
+    for (const auto& [omega, torque] : {std::pair{1.0, 1e-10}, {5e4, 1e-3}})
         for (const auto& [alpha, eta] : {std::pair{0.0, 0.0}, {0.7, 0.0}, {0.0, 50.0}, {0.3, 20.0}})
             for (BondKernelIsa isa : {BondKernelIsa::Portable, BondKernelIsa::Avx2Fma, BondKernelIsa::Avx512}) {
                 if (!bond_kernel_isa_supported(isa)) continue;
                 set_bond_kernel_isa(isa);
                 INFO("isa " << to_string(isa) << ", alpha " << alpha << ", eta " << eta << ", omega " << omega);
                 // 37 particles: vector bodies and a remainder for every lane count
-                Particles ref = make(37, 11, omega), got = ref;
-                const ParticleStepSums rs = reference(ref, dt, g, alpha, eta);
+                const Particles before = make(37, 11, omega, torque);
+                Particles ref = before, got = before;
+                ParticleStepSums scale;
+                const ParticleStepSums rs = reference(ref, dt, g, alpha, eta, scale);
                 const ParticleStepSums ks = kernel(got, dt, g, alpha, eta);
-                CHECK(max_rel(got.v, ref.v, 1e-3) < kTol);
-                CHECK(max_rel(got.w, ref.w, 1e-3 * omega) < kTol);
-                CHECK(max_rel(got.x, ref.x, 1e-2) < kTol);
-                CHECK(max_rel(got.q, ref.q, 1.0) < kTol);
+                CHECK(max_rel(got.v, ref.v, before.v) < kTol);
+                CHECK(max_rel(got.w, ref.w, before.w) < kTol);
+                CHECK(max_rel(got.x, ref.x, before.x) < kTol);
+                CHECK(max_rel(got.q, ref.q, before.q) < kTol);
                 CHECK(ks.kinetic == Approx(rs.kinetic).epsilon(kTol));
-                CHECK(ks.damped == Approx(rs.damped).epsilon(kTol).margin(1e-300));
-                CHECK(ks.viscous == Approx(rs.viscous).epsilon(kTol).margin(1e-300));
-                if (alpha > 0) CHECK(ks.damped > 0);  // local damping only removes energy
+                CHECK(std::abs(ks.damped - rs.damped) <= kTol * scale.damped);
+                CHECK(std::abs(ks.viscous - rs.viscous) <= kTol * scale.viscous);
                 if (alpha == 0) CHECK(ks.damped == 0);
                 if (eta == 0) CHECK(ks.viscous == 0);
+                if (alpha > 0) CHECK(scale.damped > 0);  // the damping terms were exercised
+                if (eta > 0) CHECK(scale.viscous > 0);
             }
 }
 
@@ -171,4 +187,39 @@ TEST_CASE("local damping takes alpha |F| from a particle pushed along its motion
     CHECK(p.x[0] == Approx(v1 * dt).epsilon(1e-14));
     CHECK(s.damped == Approx(alpha * F * 0.5 * (v0 + v1)).epsilon(1e-14));
     CHECK(s.kinetic == Approx(0.5 * m * v1 * v1).epsilon(1e-14));
+}
+
+TEST_CASE("a damped free fall: the simulation books the kernel's damping power and the account closes", "[particle][kernel][energy]") {
+    // One sphere released at rest under gravity, local damping alpha (no bonds, contacts or external
+    // loads: the vectorised kernel integrates it). The force m g and the velocity point the same way
+    // from the second step on, so each step adds (1 - alpha) g dt to the speed and removes
+    // alpha m g |v_mid| dt: closed forms for v_N and the dissipated energy, which with the kinetic
+    // energy must equal the potential energy released.
+    const double g = 9.81, dt = 1e-4, alpha = 0.4;
+    const int N = 2000;
+    Simulation sim;
+    sim.state.add_sphere(Vec3::Zero(), 1e-3, 1000);
+    sim.options.contacts = false;
+    sim.options.gravity = Vec3(0, 0, -g);
+    sim.options.local_damping = alpha;
+    sim.options.time_step = dt;
+    sim.initialize();
+    for (int i = 0; i < N; ++i) sim.step();
+    const double m = sim.state.mass[0];
+    // step 1 from v = 0: sign(0) = 0, no damping, v_1 = g dt; then v_k = g dt (1 + (k - 1)(1 - alpha))
+    auto v = [&](int k) { return k == 0 ? 0.0 : g * dt * (1.0 + (k - 1) * (1.0 - alpha)); };
+    double dissipated = 0;
+    for (int k = 2; k <= N; ++k) dissipated += alpha * m * g * 0.5 * (v(k - 1) + v(k)) * dt;
+    const EnergyAccount& e = sim.update_energy();
+    // closed forms summed in another order than the engine: agreement to 1e-12 relative is round-off
+    CHECK(-sim.state.v[0].z() == Approx(v(N)).epsilon(1e-12));
+    CHECK(e.local_damping == Approx(dissipated).epsilon(1e-12));
+    CHECK(e.viscous_damping == 0);
+    CHECK(e.kinetic == Approx(0.5 * m * v(N) * v(N)).epsilon(1e-12));
+    // the released potential m g sum(v_k) dt (positions move with the new velocities) equals kinetic +
+    // dissipated + m g v_N dt / 2 (the energy terms use mid-step velocities: sum(v_k - v_mid) = v_N / 2)
+    double fall = 0;
+    for (int k = 1; k <= N; ++k) fall += v(k) * dt;
+    CHECK(-e.gravity_potential == Approx(m * g * fall).epsilon(1e-12));
+    CHECK(-e.gravity_potential == Approx(e.kinetic + e.local_damping + 0.5 * m * g * v(N) * dt).epsilon(1e-12));
 }
