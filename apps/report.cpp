@@ -271,7 +271,7 @@ int cmd_report(const ReportArgs& a) {
                    << " | " << c.at("p").get<double>() << " | " << c.at("p_adjusted").get<double>() << " | " << c.at("unabsorbed").get<double>() << " |\n";
             md << "\n";
             if (r.contains("delta_bic"))
-                md << "Refit: delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>() ? " (confirmed)" : r.value("error_improved", true) ? " (not confirmed: BIC)" : " (not confirmed: the geometric mean of the per-test errors rises)") << "\n\n";
+                md << "Refit: delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>() ? " (confirmed)" : r.value("error_improved", true) ? " (not confirmed: BIC)" : " (not confirmed: the geometric mean of the errors of the tests it acts on rises)") << "\n\n";
         }
         for (const fs::path& png : {dir / "plots" / "diagnosis_residual_bending.png", dir / "plots" / "diagnosis_overlay_bending.png",
                                     dir / "plots" / "diagnosis_residual_compression.png", dir / "plots" / "diagnosis_overlay_compression.png"})

@@ -91,13 +91,10 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
     Eigen::VectorXd zt = z;  // the residual the fitted parameters cannot remove
     if (Q.cols() > 0) zt -= Q * (Q.transpose() * z);
     const Eigen::Index n = z.size(), m = static_cast<Eigen::Index>(S.cols());
-    // The candidates' signatures with the fitted directions projected out, whitened.
-    Eigen::MatrixXd Wt(n, m);
-    for (Eigen::Index j = 0; j < m; ++j) {
-        Eigen::VectorXd w = llt.matrixL().solve(S.col(j));
-        if (Q.cols() > 0) w -= Q * (Q.transpose() * w);
-        Wt.col(j) = w;
-    }
+    // The candidates' signatures whitened (W), and with the fitted directions projected out (Wt).
+    const Eigen::MatrixXd W = llt.matrixL().solve(S);
+    Eigen::MatrixXd Wt = W;
+    if (Q.cols() > 0) Wt -= Q * (Q.transpose() * W);
     // The noise level: what is left of the residual after the fitted directions and the span of all
     // candidate signatures (the largest model), on n - p - rank(W) degrees of freedom. Under "no
     // effect" each projected score is independent of it, so t_j = z_j / s is exactly Student-t; with
@@ -131,9 +128,8 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
         c.effect = effects[j].name;
         c.step = effects[j].step;
         c.sensitivity.assign(S.col(j).data(), S.col(j).data() + S.rows());
-        const Eigen::VectorXd w = llt.matrixL().solve(S.col(j));
-        const Eigen::VectorXd& wt = Wt.col(j);
-        const double nw = w.norm(), nwt = wt.norm();
+        const auto wt = Wt.col(j);
+        const double nw = W.col(j).norm(), nwt = wt.norm();
         c.unabsorbed = nw > 0 ? nwt / nw : 0.0;
         if (nwt > 1e-12 * std::max(1.0, nw) && c.unabsorbed > 1e-6) {
             c.z = wt.dot(z) / nwt;

@@ -358,11 +358,11 @@ void Simulation::integrate_chunk(std::size_t c, double* sums) {
     const std::size_t n = state.size();
     const bool any_damp = options.local_damping > 0 || options.viscous_damping > 0;
     using Range = void (Simulation::*)(std::size_t, std::size_t, double*);
-    static constexpr Range kRanges[8] = {
-        &Simulation::integrate_range<false, false, false>, &Simulation::integrate_range<false, false, true>,
-        &Simulation::integrate_range<false, true, false>,  &Simulation::integrate_range<false, true, true>,
-        &Simulation::integrate_range<true, false, false>,  &Simulation::integrate_range<true, false, true>,
-        &Simulation::integrate_range<true, true, false>,   &Simulation::integrate_range<true, true, true>};
+    // variants 2..7 (prescribed DOF or external loads); 0 and 1 (free particles) take the kernel
+    static constexpr Range kRanges[6] = {
+        &Simulation::integrate_range<false, true, false>, &Simulation::integrate_range<false, true, true>,
+        &Simulation::integrate_range<true, false, false>, &Simulation::integrate_range<true, false, true>,
+        &Simulation::integrate_range<true, true, false>,  &Simulation::integrate_range<true, true, true>};
     // Each chunk is integrated by the leanest loop that covers the terms its particles use (prescribed
     // DOF, external loads: scanned every step, so later changes to the state are honoured; damping
     // options); which loop runs depends on the chunk only, never on the thread count.
@@ -392,7 +392,7 @@ void Simulation::integrate_chunk(std::size_t c, double* sums) {
         sums[3] = r.viscous;
         sums[4] = 0;
     } else {
-        (this->*kRanges[variant])(p0, p1, sums);
+        (this->*kRanges[variant - 2])(p0, p1, sums);
     }
 }
 

@@ -4,6 +4,7 @@
 // variant the CPU supports; plus the gather into particle forces and thread-count independence.
 #include "core/bond_kernel.h"
 #include "core/bond_set.h"
+#include "tests/isa_fixtures.h"
 
 #include <catch2/catch.hpp>
 #include <omp.h>
@@ -14,6 +15,8 @@
 #include <vector>
 
 using namespace stalk;
+using stalk::testing::IsaGuard;
+using stalk::testing::supported_isas;
 
 namespace {
 
@@ -183,18 +186,6 @@ std::vector<BondLoads> kernel_all(Case& c, std::size_t* broken = nullptr) {
     for (std::size_t b = 0; b < g.size(); ++b) g[b] = c.bonds.loads_of(b);
     return g;
 }
-
-std::vector<BondKernelIsa> supported_isas() {
-    std::vector<BondKernelIsa> v;
-    for (BondKernelIsa isa : {BondKernelIsa::Portable, BondKernelIsa::Avx2Fma, BondKernelIsa::Avx512})
-        if (bond_kernel_isa_supported(isa)) v.push_back(isa);
-    return v;
-}
-
-struct IsaGuard {
-    BondKernelIsa saved = bond_kernel_isa();
-    ~IsaGuard() { set_bond_kernel_isa(saved); }
-};
 
 }  // namespace
 

@@ -7,6 +7,7 @@
 #include "core/bond_kernel.h"
 #include "core/particle_kernel.h"
 #include "core/simulation.h"
+#include "tests/isa_fixtures.h"
 
 #include <catch2/catch.hpp>
 
@@ -16,6 +17,8 @@
 #include <vector>
 
 using namespace stalk;
+using stalk::testing::IsaGuard;
+using stalk::testing::supported_isas;
 
 namespace {
 
@@ -121,11 +124,6 @@ double max_rel(const std::vector<double>& got, const std::vector<double>& ref, c
     return e;
 }
 
-struct IsaGuard {
-    BondKernelIsa saved = bond_kernel_isa();
-    ~IsaGuard() { set_bond_kernel_isa(saved); }
-};
-
 }  // namespace
 
 TEST_CASE("the vectorised leapfrog step agrees with the integrator's law, damped and undamped", "[particle][kernel]") {
@@ -143,8 +141,7 @@ TEST_CASE("the vectorised leapfrog step agrees with the integrator's law, damped
     // w by up to ~1e4 rad/s: |w| dt/2 up to ~0.03, chunks mix the series and the exact branch.
     for (const auto& [omega, torque] : {std::pair{1.0, 1e-10}, {5e4, 1e-3}})
         for (const auto& [alpha, eta] : {std::pair{0.0, 0.0}, {0.7, 0.0}, {0.0, 50.0}, {0.3, 20.0}})
-            for (BondKernelIsa isa : {BondKernelIsa::Portable, BondKernelIsa::Avx2Fma, BondKernelIsa::Avx512}) {
-                if (!bond_kernel_isa_supported(isa)) continue;
+            for (BondKernelIsa isa : supported_isas()) {
                 set_bond_kernel_isa(isa);
                 INFO("isa " << to_string(isa) << ", alpha " << alpha << ", eta " << eta << ", omega " << omega);
                 // 37 particles: vector bodies and a remainder for every lane count
