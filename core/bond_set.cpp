@@ -3,10 +3,8 @@
 #include "core/bond_kernel.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <stdexcept>
-#include <thread>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -18,30 +16,6 @@ std::size_t BondSet::intact_count() const {
 }
 
 namespace {
-/// Barrier for the threads of one parallel region: a spin on a generation counter (an OpenMP barrier
-/// costs a system call on some virtual machines). Yields after a while, for oversubscribed runs.
-struct SpinBarrier {
-    alignas(64) std::atomic<unsigned> count{0};
-    alignas(64) std::atomic<unsigned> generation{0};
-    void wait(unsigned n_threads) {
-        const unsigned g = generation.load(std::memory_order_acquire);
-        if (count.fetch_add(1, std::memory_order_acq_rel) + 1 == n_threads) {
-            count.store(0, std::memory_order_relaxed);
-            generation.store(g + 1, std::memory_order_release);
-            return;
-        }
-        for (unsigned spins = 0; generation.load(std::memory_order_acquire) == g; ++spins) {
-            if (spins < 4096) {
-#if defined(__x86_64__) || defined(__i386__)
-                __builtin_ia32_pause();
-#endif
-            } else {
-                std::this_thread::yield();
-            }
-        }
-    }
-};
-
 /// stress coefficient for a strength: 0 when the strength is <= 0 (the caller forces the ratio)
 inline double per_strength(double coefficient, double strength) { return strength > 0 ? coefficient / strength : 0.0; }
 }  // namespace
@@ -174,14 +148,36 @@ void BondSet::pack(std::size_t n) {
 }
 
 std::size_t BondSet::apply(ParticleState& s, double t) {
+    int nt = 1;
+#ifdef _OPENMP
+    if (!omp_in_parallel()) nt = omp_get_max_threads();
+#endif
+    begin_apply(s, nt);
+    TeamBarrier barrier;
+#ifdef _OPENMP
+    if (nt > 1 && n_active_ > 0) {
+#pragma omp parallel num_threads(nt)
+        team_apply(s, omp_get_thread_num(), omp_get_num_threads(), barrier);
+    } else
+#endif
+    {
+        // one thread: no parallel region at all (entering one costs microseconds even for a team of one)
+        team_apply(s, 0, 1, barrier);
+    }
+    return end_apply(s, t);
+}
+
+void BondSet::begin_apply(const ParticleState& s, int team_size) {
     static_assert(sizeof(Vec3) == 3 * sizeof(double) && sizeof(Quat) == 4 * sizeof(double),
                   "the bond kernel reads Eigen vectors and quaternions as flat arrays");
     const std::size_t n = s.size();
     if (packed_dirty_ || packed_particles_ != n || packed_bonds_ != size() || packed_intact_ != intact) pack(n);
     last_broken_energy_ = 0;
-    if (n_active_ == 0) return 0;
-    const std::size_t ns = n_slots_;
-    BondKernelArgs a;
+    team_broken_.assign(static_cast<std::size_t>(std::max(1, team_size)), TeamCount{});
+    softened_broken_ = 0;
+    BondKernelArgs& a = args_;
+    // the kernel writes through these into the particle state the team then works on (s is the
+    // state passed to team_apply; begin_apply only records where its arrays are)
     a.x = s.x.data()->data();
     a.q = s.q.data()->coeffs().data();
     a.v = s.v.data()->data();
@@ -193,42 +189,35 @@ std::size_t BondSet::apply(ParticleState& s, double t) {
     a.rec = rec_.data();
     a.damping = damping_;
     a.outer_fibre = criterion == TensionCriterion::OuterFibre;
+}
+
+void BondSet::team_apply(ParticleState& s, int tid, int nt, TeamBarrier& barrier) {
+    if (n_active_ == 0) return;
+    const std::size_t n = s.size();
+    const std::size_t ut = static_cast<std::size_t>(tid), unt = static_cast<std::size_t>(nt);
+    const std::size_t n_blocks = n_slots_ / kBondBlock;
+    // 1. evaluate this thread's blocks (independent of every other block)
+    team_broken_[ut].broken = evaluate_bond_blocks(args_, n_blocks * ut / unt, n_blocks * (ut + 1) / unt);
+    barrier.wait(static_cast<unsigned>(nt));
+    if (softening_) {  // needs every block's outputs; serial in bond order
+        if (tid == 0) softened_broken_ = soften();
+        barrier.wait(static_cast<unsigned>(nt));
+    }
+    // 2. gather per particle in CSR order (deterministic whatever the thread count)
+    gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), n * ut / unt, n * (ut + 1) / unt,
+                        s.f.data()->data(), s.t.data()->data());
+}
+
+std::size_t BondSet::end_apply(const ParticleState& s, double t) {
+    if (n_active_ == 0) return 0;
     const double* out = out_.data();
     double* out_w = out_.data();
     auto O = [](std::size_t k, BondOutField f) { return packed_index(k, f, kBondOutFields); };
-    const std::size_t n_blocks = ns / kBondBlock;
-    const std::uint32_t* off = adj_offset_.data();
-    const std::uint32_t* adj = adj_slot_.data();
-    // 2. gather per particle in CSR order (deterministic whatever the thread count)
-    double* fb = s.f.data()->data();
-    double* tb = s.t.data()->data();
-    auto gather = [&](std::size_t p0, std::size_t p1) { gather_bond_records(rec_.data(), off, adj, p0, p1, fb, tb); };
-    // 1. evaluate the blocks (independent), then 2. (needs every block). One thread: no parallel
-    // region at all (entering one costs more than a microsecond even for a team of one).
     std::size_t newly_broken = 0;
-#ifdef _OPENMP
-    if (omp_get_max_threads() > 1 && !omp_in_parallel()) {
-        SpinBarrier barrier;
-        std::size_t softened_broken = 0;  // written by thread 0 between the barriers
-#pragma omp parallel reduction(+ : newly_broken)
-        {
-            const std::size_t nt = static_cast<std::size_t>(omp_get_num_threads());
-            const std::size_t tid = static_cast<std::size_t>(omp_get_thread_num());
-            newly_broken += evaluate_bond_blocks(a, n_blocks * tid / nt, n_blocks * (tid + 1) / nt);
-            barrier.wait(static_cast<unsigned>(nt));
-            if (softening_) {
-                if (tid == 0) softened_broken = soften();
-                barrier.wait(static_cast<unsigned>(nt));
-            }
-            gather(n * tid / nt, n * (tid + 1) / nt);
-        }
-        if (softening_) newly_broken = softened_broken;
-    } else
-#endif
-    {
-        newly_broken = evaluate_bond_blocks(a, 0, n_blocks);
-        if (softening_) newly_broken = soften();
-        gather(0, n);
+    if (softening_) {
+        newly_broken = softened_broken_;
+    } else {
+        for (const TeamCount& c : team_broken_) newly_broken += c.broken;
     }
     // 3. strengths <= 0: broken at the first check (ratio INFINITY, first infinite criterion)
     for (std::uint32_t k : special_slots_) {
@@ -254,7 +243,6 @@ std::size_t BondSet::apply(ParticleState& s, double t) {
         pairs_dirty_ = true;
         packed_dirty_ = true;
     }
-    (void)ns;
     return newly_broken;
 }
 

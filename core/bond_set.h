@@ -8,7 +8,9 @@
 // change it only through add(), or call invalidate() afterwards.
 #pragma once
 
+#include "core/bond_kernel.h"
 #include "core/particle_state.h"
+#include "core/team_barrier.h"
 #include "core/timoshenko_bond.h"
 
 #include <cstdint>
@@ -75,6 +77,17 @@ struct BondSet {
     /// (soften_bond_loads) before the gather, serially in bond order, and break with zero load.
     std::size_t apply(ParticleState& s, double t);
 
+    /// apply() in three parts, for a caller that runs a whole step as one parallel region
+    /// (Simulation::step): begin_apply() serially, before the region (packs; team_size: the most
+    /// threads the region may have); team_apply() by every thread tid of the team of nt (its kernel
+    /// blocks, a barrier, the softening pass by thread 0 and a barrier when any bond softens, then
+    /// the gather of its particles: no barrier at the end); end_apply() once, by one thread, after
+    /// that thread's team_apply (it touches no particle load, so it may overlap the other threads'
+    /// gathers): strengths <= 0, failures recorded in bond order. Returns what apply() returns.
+    void begin_apply(const ParticleState& s, int team_size);
+    void team_apply(ParticleState& s, int tid, int nt, TeamBarrier& barrier);
+    std::size_t end_apply(const ParticleState& s, double t);
+
     /// Sum of strain energies and damping powers of intact bonds (from the last apply) [J], [W].
     double strain_energy() const;
     double damping_power() const;
@@ -133,6 +146,13 @@ struct BondSet {
     mutable std::vector<std::pair<std::uint32_t, std::uint32_t>> sorted_pairs_;  // cache for bonded()
     mutable bool pairs_dirty_ = true;
     double last_broken_energy_ = 0;
+    // between begin_apply and end_apply
+    struct alignas(64) TeamCount {
+        std::size_t broken = 0;
+    };
+    BondKernelArgs args_{};
+    std::vector<TeamCount> team_broken_;  // kernel failures per thread
+    std::size_t softened_broken_ = 0;     // softening pass result (thread 0)
 };
 
 }  // namespace stalk

@@ -102,14 +102,6 @@ void ContactSet::rebuild(const ParticleState& s, const BondSet& bonds) {
     force_rebuild_ = false;
 }
 
-namespace {
-/// Barrier of the team running the step (nothing for a lone thread).
-inline void team_barrier(int nt) {
-    if (nt > 1) {
-#pragma omp barrier
-    }
-}
-}  // namespace
 
 void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool particles) {
     n_ = s.size();
@@ -150,16 +142,21 @@ void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool 
     }
 }
 
-bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double dt, int tid, int nt) {
+void ContactSet::team_moved(const ParticleState& s, int tid, int nt) {
+    if (!particles_ || stale_) return;
+    // needs_rebuild() split over the particle chunks: the same contiguous ranges the thread integrates,
+    // so no thread reads positions another one is about to write
+    const std::size_t ut = static_cast<std::size_t>(tid), unt = static_cast<std::size_t>(nt);
+    for (std::size_t c = n_chunks_ * ut / unt; c < n_chunks_ * (ut + 1) / unt; ++c)
+        moved_[c] = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
+}
+
+bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double dt, int tid, int nt,
+                            TeamBarrier& barrier) {
     if (!particles_) return true;
     const std::size_t ut = static_cast<std::size_t>(tid), unt = static_cast<std::size_t>(nt);
-    bool rebuild_now = stale_;
-    if (!rebuild_now) {  // needs_rebuild() split over the particle chunks
-        for (std::size_t c = ut; c < n_chunks_; c += unt)
-            moved_[c] = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
-        team_barrier(nt);
-        for (std::size_t c = 0; c < n_chunks_ && !rebuild_now; ++c) rebuild_now = moved_[c] != 0;
-    }
+    bool rebuild_now = stale_;  // team_moved() and a barrier came before
+    for (std::size_t c = 0; c < n_chunks_ && !rebuild_now; ++c) rebuild_now = moved_[c] != 0;
     if (rebuild_now) {  // every thread took the same decision
         if (tid == 0) {
             try {
@@ -168,7 +165,7 @@ bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double
                 rebuild_error_ = std::current_exception();
             }
         }
-        team_barrier(nt);
+        barrier.wait(static_cast<unsigned>(nt));
         if (rebuild_error_) return false;
     }
     const auto& pairs = list_->pairs();
@@ -212,7 +209,7 @@ bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double
         }
         pair_partials_[pc] = sum;
     }
-    team_barrier(nt);  // every pair result is in place before any particle gathers
+    if (np > 0) barrier.wait(static_cast<unsigned>(nt));  // every pair result is in place before any particle gathers
     return true;
 }
 

@@ -30,9 +30,10 @@ constexpr std::size_t kParticleChunk = 32;
 /// Listed pairs per chunk of the pair loop (same role).
 constexpr std::size_t kPairChunk = 64;
 
-/// The contact part of a step, in phases that one persistent OpenMP region runs (Simulation::step):
+/// The contact part of a step, in phases that the step's OpenMP region runs (Simulation::step):
 ///   prepare()          serial: sizes the scratch, decides whether the neighbour list is stale;
-///   team_pairs()       every thread of the team: parallel neighbour-list check, rebuild by thread 0,
+///   team_moved()       every thread of the team: the neighbour-list check of its particle chunks;
+///   team_pairs()       every thread of the team, after a barrier: rebuild by thread 0 when needed,
 ///                      every listed pair evaluated into per-pair storage (barriers inside);
 ///   chunk_loads()      per particle chunk: the pair loads gathered in a fixed order, then the tool
 ///                      contacts of the chunk's particles, added to s.f / s.t; partial sums per chunk;
@@ -48,13 +49,23 @@ class ContactSet {
     void setup(const ParticleState& s, const ContactMaterial& particle_material, double skin);
     /// Force the neighbour list to be rebuilt at the next step (after bonds broke).
     void invalidate() { force_rebuild_ = true; }
+    /// Bonds broke in the current step, after prepare(): the list is rebuilt in this step's
+    /// team_pairs() (bonded pairs are excluded from it) and not again at the next prepare().
+    void invalidate_now() {
+        force_rebuild_ = true;
+        stale_ = particles_;
+    }
 
     /// Serial, before the team phases. particles: particle-particle contacts on.
     void prepare(const ParticleState& s, std::vector<Tool>& tools, bool particles);
-    /// Called by every thread tid of a team of nt threads (nt = 1: a lone thread, no barriers), between
-    /// prepare() and chunk_loads(); ends with a barrier. Returns false on every thread when the
-    /// neighbour-list rebuild threw (finish() rethrows it).
-    bool team_pairs(const ParticleState& s, const BondSet& bonds, double dt, int tid, int nt);
+    /// Every thread tid of a team of nt, after prepare(): whether the particles of its chunks moved
+    /// far enough to need a new neighbour list. A barrier must follow before team_pairs().
+    void team_moved(const ParticleState& s, int tid, int nt);
+    /// Called by every thread tid of a team of nt threads (nt = 1: a lone thread, no barriers), after
+    /// team_moved() and a barrier, before chunk_loads(); rebuilds the list (thread 0) if it is stale or
+    /// any chunk moved, evaluates the listed pairs; ends with a barrier when any pair is listed.
+    /// Returns false on every thread when the neighbour-list rebuild threw (finish() rethrows it).
+    bool team_pairs(const ParticleState& s, const BondSet& bonds, double dt, int tid, int nt, TeamBarrier& barrier);
     /// Loads on particles [c kParticleChunk, ...) of chunk c: adds to s.f / s.t, sets the rolling torques.
     void chunk_loads(ParticleState& s, std::vector<Tool>& tools, std::size_t c, double t, double dt);
     /// Serial, after every chunk: sets tool.force / torque, adds tool work; returns the stats.

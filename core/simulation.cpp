@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <sstream>
 #ifdef _OPENMP
 #include <omp.h>
@@ -141,24 +142,56 @@ void Simulation::step() {
         }
     }
     forces_zero_ = false;
-    const std::size_t newly_broken = bonds.apply(state, time_);  // a parallel region of its own (bond_set.cpp)
-    if (newly_broken > 0) contacts_.invalidate();
-    // softening damage dissipates without breaking: added every step when any bond softens
-    if (newly_broken > 0 || bonds.softening_active()) energy_.broken_bonds += bonds.last_broken_energy();
-    if (has_bond_damping_) energy_.bond_damping += bonds.damping_power() * dt_;
     const bool any_contacts = options.contacts || !tools.empty();
-    if (any_contacts) contacts_.prepare(state, tools, options.contacts);
     const std::size_t n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
     integrate_sums_.resize(kSums * n_chunks);
-    // everything else in one parallel region: contacts, gather, tools, integration, zeroing
+    // The serial part between the bond gather and the rest: failures recorded (the neighbour list is
+    // rebuilt in this step if any bond broke), the energy they and the bond damping take. It touches
+    // no particle load, so thread 0 runs it while the other threads still gather.
+    auto between = [&] {
+        const std::size_t newly_broken = bonds.end_apply(state, time_);
+        if (newly_broken > 0) contacts_.invalidate_now();
+        // softening damage dissipates without breaking: added every step when any bond softens
+        if (newly_broken > 0 || bonds.softening_active()) energy_.broken_bonds += bonds.last_broken_energy();
+        if (has_bond_damping_) energy_.bond_damping += bonds.damping_power() * dt_;
+    };
+    if (any_contacts) contacts_.prepare(state, tools, options.contacts);
+    int team = 1;
 #ifdef _OPENMP
-    if (omp_get_max_threads() > 1 && !omp_in_parallel()) {
-#pragma omp parallel
-        step_team(omp_get_thread_num(), omp_get_num_threads());
+    if (!omp_in_parallel()) team = omp_get_max_threads();
+#endif
+    bonds.begin_apply(state, team);
+    // The whole step as one parallel region: the neighbour-list check and the bonds (evaluate, barrier,
+    // gather), the serial part by thread 0, a barrier, then contacts, gather, integration and zeroing
+    // per chunk (step_team). One region and spin barriers: entering a region costs about 3 us on the
+    // development machine, an OpenMP barrier 1.4 us, against 30 us for a step of the 828-sphere tube
+    // on one core.
+#ifdef _OPENMP
+    if (team > 1) {
+        std::exception_ptr error;
+#pragma omp parallel num_threads(team)
+        {
+            const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
+            if (any_contacts) contacts_.team_moved(state, tid, nt);
+            bonds.team_apply(state, tid, nt, barrier_);
+            if (tid == 0) {
+                try {
+                    between();
+                } catch (...) {
+                    error = std::current_exception();
+                }
+            }
+            barrier_.wait(static_cast<unsigned>(nt));
+            if (!error) step_team(tid, nt);
+        }
+        if (error) std::rethrow_exception(error);
     } else
 #endif
     {
         // one thread: no parallel region (entering one costs more than a microsecond even for a team of one)
+        if (any_contacts) contacts_.team_moved(state, 0, 1);
+        bonds.team_apply(state, 0, 1, barrier_);
+        between();
         step_team(0, 1);
     }
     ContactStats cs;
@@ -203,7 +236,7 @@ void Simulation::step() {
 
 void Simulation::step_team(int tid, int nt) {
     const bool any_contacts = options.contacts || !tools.empty();
-    if (any_contacts && !contacts_.team_pairs(state, bonds, dt_, tid, nt)) return;  // finish() rethrows
+    if (any_contacts && !contacts_.team_pairs(state, bonds, dt_, tid, nt, barrier_)) return;  // finish() rethrows
     const std::size_t n = state.size();
     const std::size_t n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
     // contiguous ranges of chunks per thread (the ranges depend on nt, what a chunk computes does not)

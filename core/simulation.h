@@ -97,6 +97,7 @@ class Simulation {
     bool has_bond_damping_ = false;
     std::vector<double> integrate_sums_;  // kSums per particle chunk
     bool forces_zero_ = false;            // state.f / state.t were left zero by the last step
+    TeamBarrier barrier_;                 // of the step's parallel region
 };
 
 }  // namespace stalk
