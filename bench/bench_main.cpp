@@ -51,13 +51,20 @@ Simulation make_tube(double length_factor, std::uint64_t seed) {
     return sim;
 }
 
-void engine_case(const std::string& name, double factor, int threads, int steps) {
+void engine_case(const std::string& name, double factor, int threads, int steps, bool step_loop) {
     omp_set_num_threads(threads);
     Simulation sim = make_tube(factor, 7);
-    for (int k = 0; k < 50; ++k) sim.step();  // warm-up: neighbour list, caches
+    auto advance = [&](int k) {
+        if (step_loop) {
+            for (int i = 0; i < k; ++i) sim.step();  // a parallel region per step
+        } else {
+            sim.run(static_cast<std::size_t>(k));  // one parallel region for all the steps
+        }
+    };
+    advance(50);  // warm-up: neighbour list, caches
     const auto t0 = std::chrono::steady_clock::now();
     const double c0 = process_cpu_seconds();
-    for (int k = 0; k < steps; ++k) sim.step();
+    advance(steps);
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const double cpu = process_cpu_seconds() - c0;
     const double bonds = static_cast<double>(sim.bonds.intact_count());
@@ -66,10 +73,11 @@ void engine_case(const std::string& name, double factor, int threads, int steps)
         "{\"case\":\"%s\",\"particles\":%zu,\"bonds\":%.0f,\"threads\":%d,\"steps\":%d,\"seconds\":%.4f,"
         "\"time_per_step_us\":%.3f,\"particle_steps_per_s\":%.4g,\"bond_updates_per_s\":%.4g,"
         "\"contact_updates_per_s\":%.4g,\"ns_per_bond_update\":%.2f,\"cpu_us_per_step\":%.3f,"
-        "\"kernel\":\"%s\"}\n",
+        "\"kernel\":\"%s\",\"driver\":\"%s\",\"thread0_share\":%.3f}\n",
         name.c_str(), sim.state.size(), bonds, threads, steps, s, 1e6 * s / steps,
         sim.state.size() * static_cast<double>(steps) / s, bonds * steps / s, pairs * steps / s,
-        1e9 * s / (bonds * steps), 1e6 * cpu / steps, to_string(bond_kernel_isa()).c_str());
+        1e9 * s / (bonds * steps), 1e6 * cpu / steps, to_string(bond_kernel_isa()).c_str(), step_loop ? "step" : "run",
+        sim.team_bounds().size() > 1 ? sim.team_bounds()[1] : 1.0);
     std::fflush(stdout);
 }
 
@@ -115,6 +123,10 @@ int main(int argc, char** argv) {
         ->check(CLI::IsMember({"tube", "tube4", "tube16", "bending", "compression", "cutting"}));
     app.add_option("--repeat", repeat, "laboratory cases: run each this many times, report the fastest")
         ->check(CLI::PositiveNumber);
+    bool step_loop = false;
+    app.add_flag("--step-loop", step_loop,
+                 "engine cases: call Simulation::step() per step (a parallel region each) instead of one "
+                 "Simulation::run() over all steps");
     app.add_option("--threads", thread_counts, "OpenMP thread counts to run (default 1 2)");
     std::string isa;
     app.add_option("--kernel", isa, "force the bond/particle kernel variant (portable, avx2_fma, avx512; default: best)")
@@ -134,9 +146,9 @@ int main(int argc, char** argv) {
         return only.empty() || std::find(only.begin(), only.end(), c) != only.end();
     };
     for (int threads : thread_counts) {
-        if (wanted("tube")) engine_case("tube", 1, threads, steps);
-        if (wanted("tube4")) engine_case("tube4", 4, threads, std::max(1, steps / 4));
-        if (wanted("tube16")) engine_case("tube16", 16, threads, std::max(1, steps / 16));
+        if (wanted("tube")) engine_case("tube", 1, threads, steps, step_loop);
+        if (wanted("tube4")) engine_case("tube4", 4, threads, std::max(1, steps / 4), step_loop);
+        if (wanted("tube16")) engine_case("tube16", 16, threads, std::max(1, steps / 16), step_loop);
         for (const char* test : {"bending", "compression", "cutting"})
             if (wanted(test)) lab_case(test, threads, repeat);
     }

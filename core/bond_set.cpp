@@ -157,12 +157,12 @@ std::size_t BondSet::apply(ParticleState& s, double t) {
 #ifdef _OPENMP
     if (nt > 1 && n_active_ > 0) {
 #pragma omp parallel num_threads(nt)
-        team_apply(s, omp_get_thread_num(), omp_get_num_threads(), barrier);
+        team_apply(s, TeamPart{omp_get_thread_num(), omp_get_num_threads(), nullptr}, barrier);
     } else
 #endif
     {
         // one thread: no parallel region at all (entering one costs microseconds even for a team of one)
-        team_apply(s, 0, 1, barrier);
+        team_apply(s, TeamPart{}, barrier);
     }
     return end_apply(s, t);
 }
@@ -191,20 +191,21 @@ void BondSet::begin_apply(const ParticleState& s, int team_size) {
     a.outer_fibre = criterion == TensionCriterion::OuterFibre;
 }
 
-void BondSet::team_apply(ParticleState& s, int tid, int nt, TeamBarrier& barrier) {
+void BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& barrier) {
     if (n_active_ == 0) return;
     const std::size_t n = s.size();
-    const std::size_t ut = static_cast<std::size_t>(tid), unt = static_cast<std::size_t>(nt);
+    const unsigned nt = static_cast<unsigned>(part.nt);
     const std::size_t n_blocks = n_slots_ / kBondBlock;
     // 1. evaluate this thread's blocks (independent of every other block)
-    team_broken_[ut].broken = evaluate_bond_blocks(args_, n_blocks * ut / unt, n_blocks * (ut + 1) / unt);
-    barrier.wait(static_cast<unsigned>(nt));
+    team_broken_[static_cast<std::size_t>(part.tid)].broken =
+        evaluate_bond_blocks(args_, part.begin(n_blocks), part.end(n_blocks));
+    barrier.wait(nt, part.tid);
     if (softening_) {  // needs every block's outputs; serial in bond order
-        if (tid == 0) softened_broken_ = soften();
-        barrier.wait(static_cast<unsigned>(nt));
+        if (part.tid == 0) softened_broken_ = soften();
+        barrier.wait(nt, part.tid);
     }
     // 2. gather per particle in CSR order (deterministic whatever the thread count)
-    gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), n * ut / unt, n * (ut + 1) / unt,
+    gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), part.begin(n), part.end(n),
                         s.f.data()->data(), s.t.data()->data());
 }
 

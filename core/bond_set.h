@@ -79,13 +79,13 @@ struct BondSet {
 
     /// apply() in three parts, for a caller that runs a whole step as one parallel region
     /// (Simulation::step): begin_apply() serially, before the region (packs; team_size: the most
-    /// threads the region may have); team_apply() by every thread tid of the team of nt (its kernel
-    /// blocks, a barrier, the softening pass by thread 0 and a barrier when any bond softens, then
-    /// the gather of its particles: no barrier at the end); end_apply() once, by one thread, after
+    /// threads the region may have); team_apply() by every thread of the team (the kernel blocks of
+    /// its part, a barrier, the softening pass by thread 0 and a barrier when any bond softens, then
+    /// the gather of the particles of its part: no barrier at the end); end_apply() once, by one thread, after
     /// that thread's team_apply (it touches no particle load, so it may overlap the other threads'
     /// gathers): strengths <= 0, failures recorded in bond order. Returns what apply() returns.
     void begin_apply(const ParticleState& s, int team_size);
-    void team_apply(ParticleState& s, int tid, int nt, TeamBarrier& barrier);
+    void team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& barrier);
     std::size_t end_apply(const ParticleState& s, double t);
 
     /// Sum of strain energies and damping powers of intact bonds (from the last apply) [J], [W].

@@ -142,17 +142,17 @@ void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool 
     }
 }
 
-void ContactSet::team_moved(const ParticleState& s, int tid, int nt) {
+void ContactSet::team_moved(const ParticleState& s, const TeamPart& part) {
     if (!particles_ || stale_) return;
     // needs_rebuild() split over the particle chunks: the same contiguous ranges the thread integrates,
     // so no thread reads positions another one is about to write
-    const std::size_t ut = static_cast<std::size_t>(tid), unt = static_cast<std::size_t>(nt);
-    for (std::size_t c = n_chunks_ * ut / unt; c < n_chunks_ * (ut + 1) / unt; ++c)
+    for (std::size_t c = part.begin(n_chunks_); c < part.end(n_chunks_); ++c)
         moved_[c] = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
 }
 
-bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double dt, int tid, int nt,
+bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double dt, const TeamPart& part,
                             TeamBarrier& barrier) {
+    const int tid = part.tid, nt = part.nt;
     if (!particles_) return true;
     const std::size_t ut = static_cast<std::size_t>(tid), unt = static_cast<std::size_t>(nt);
     bool rebuild_now = stale_;  // team_moved() and a barrier came before
@@ -165,7 +165,7 @@ bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double
                 rebuild_error_ = std::current_exception();
             }
         }
-        barrier.wait(static_cast<unsigned>(nt));
+        barrier.wait(static_cast<unsigned>(nt), tid);
         if (rebuild_error_) return false;
     }
     const auto& pairs = list_->pairs();
@@ -209,7 +209,7 @@ bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double
         }
         pair_partials_[pc] = sum;
     }
-    if (np > 0) barrier.wait(static_cast<unsigned>(nt));  // every pair result is in place before any particle gathers
+    if (np > 0) barrier.wait(static_cast<unsigned>(nt), tid);  // every pair result is in place before any particle gathers
     return true;
 }
 

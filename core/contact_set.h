@@ -58,14 +58,15 @@ class ContactSet {
 
     /// Serial, before the team phases. particles: particle-particle contacts on.
     void prepare(const ParticleState& s, std::vector<Tool>& tools, bool particles);
-    /// Every thread tid of a team of nt, after prepare(): whether the particles of its chunks moved
+    /// Every thread of a team, after prepare(): whether the particles of the chunks of its part moved
     /// far enough to need a new neighbour list. A barrier must follow before team_pairs().
-    void team_moved(const ParticleState& s, int tid, int nt);
-    /// Called by every thread tid of a team of nt threads (nt = 1: a lone thread, no barriers), after
+    void team_moved(const ParticleState& s, const TeamPart& part);
+    /// Called by every thread of a team (a lone thread: no barriers), after
     /// team_moved() and a barrier, before chunk_loads(); rebuilds the list (thread 0) if it is stale or
     /// any chunk moved, evaluates the listed pairs; ends with a barrier when any pair is listed.
     /// Returns false on every thread when the neighbour-list rebuild threw (finish() rethrows it).
-    bool team_pairs(const ParticleState& s, const BondSet& bonds, double dt, int tid, int nt, TeamBarrier& barrier);
+    bool team_pairs(const ParticleState& s, const BondSet& bonds, double dt, const TeamPart& part,
+                    TeamBarrier& barrier);
     /// Loads on particles [c kParticleChunk, ...) of chunk c: adds to s.f / s.t, sets the rolling torques.
     void chunk_loads(ParticleState& s, std::vector<Tool>& tools, std::size_t c, double t, double dt);
     /// Serial, after every chunk: sets tool.force / torque, adds tool work; returns the stats.

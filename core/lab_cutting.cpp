@@ -12,6 +12,7 @@
 #include "core/validation.h"
 
 #include <cmath>
+#include <limits>
 
 namespace stalk {
 
@@ -69,8 +70,8 @@ TestRun run_cutting(const SpecimenSpec& spec, const MaterialSpec& mat, const Cut
     bool touched = false;
     std::size_t free_steps = 0;
     const std::size_t progress_every = std::max<std::size_t>(1, est_steps / 100);
-    while (sim.time() < p.max_time) {
-        sim.step();
+    // the loop body runs after every step (on thread 0 inside the run's parallel region)
+    auto after_step = [&]() -> bool {
         vtk.maybe_write(sim);
         const Tool& k = sim.tools[kk];
         const Vec3 dir = Vec3::UnitX().cross(k.origin - pivot).normalized();  // direction of motion of the edge
@@ -84,10 +85,12 @@ TestRun run_cutting(const SpecimenSpec& spec, const MaterialSpec& mat, const Cut
         }
         // done when the knife has passed the specimen and stayed free of it for 200 steps
         const double edge_y = k.origin.y();
-        if (touched && free_steps > 200 && edge_y > 0.5 * D) break;
-        if (k.omega <= 0) break;  // the pendulum stopped in the specimen
+        if (touched && free_steps > 200 && edge_y > 0.5 * D) return false;
+        if (k.omega <= 0) return false;  // the pendulum stopped in the specimen
         if (opt.progress && sim.steps() % progress_every == 0) opt.progress(sim.time() / p.max_time, "cutting");
-    }
+        return sim.time() < p.max_time;
+    };
+    if (sim.time() < p.max_time) sim.run(std::numeric_limits<std::size_t>::max(), after_step);
     vtk.maybe_write(sim, true);
     tr.run.cutting_work = e0 - sim.tools[kk].pendulum_energy(g);
     // straightness of the cut: broken bonds about the knife plane x = 0

@@ -3,6 +3,7 @@
 #include "core/validation.h"
 
 #include <cmath>
+#include <limits>
 
 namespace stalk {
 
@@ -40,8 +41,8 @@ void run_press(Simulation& sim, const PressMeasure& m, const RunOptions& opt, de
     bool turned = false;
     std::size_t free_samples = 0;
     const std::size_t progress_every = std::max<std::size_t>(1, est_steps / 100);
-    while (sim.time() < t_total) {
-        sim.step();
+    // the loop body runs after every step (on thread 0 inside the run's parallel region)
+    auto after_step = [&]() -> bool {
         vtk.maybe_write(sim);
         const double travel = -sim.tools[m.press].crosshead.z();
         const double force = sim.tools[m.press].force.z();  // particles push the tool up
@@ -59,11 +60,13 @@ void run_press(Simulation& sim, const PressMeasure& m, const RunOptions& opt, de
             next_sample -= m.dx;
             // the tool has left the specimen: the unloading branch is complete
             free_samples = force <= 0 ? free_samples + 1 : 0;
-            if (free_samples >= 3) break;
+            if (free_samples >= 3) return false;
         }
         if (opt.progress && sim.steps() % progress_every == 0)
             opt.progress(sim.time() / t_total, turned ? "unloading" : "loading");
-    }
+        return sim.time() < t_total;
+    };
+    if (sim.time() < t_total) sim.run(std::numeric_limits<std::size_t>::max(), after_step);
     vtk.maybe_write(sim, true);
 }
 

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <limits>
 #include <sstream>
 #ifdef _OPENMP
 #include <omp.h>
@@ -132,8 +133,97 @@ void Simulation::initialize() {
     initialized_ = true;
 }
 
+int Simulation::planned_team() const {
+#ifdef _OPENMP
+    if (!omp_in_parallel()) return omp_get_max_threads();
+#endif
+    return 1;
+}
+
 void Simulation::step() {
     if (!initialized_) throw std::logic_error("Simulation::step() called before initialize()");
+    const int team = planned_team();
+    step_begin(team);
+    std::exception_ptr error;
+    int team_ran = 1;
+    // The whole step as one parallel region (run() holds one region over many steps). Entering a
+    // region costs about 3 us on the development machine, an OpenMP barrier 1.4 us, against 30 us for
+    // a step of the 828-sphere tube on one core: the phases are separated by spin barriers.
+#ifdef _OPENMP
+    if (team > 1) {
+#pragma omp parallel num_threads(team)
+        {
+            const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
+            step_phases(tid, nt, error);
+            if (tid == 0) team_ran = nt;
+        }
+        balance_team(team_ran);  // after the region: no thread is still working from the cuts
+    } else
+#endif
+    {
+        // one thread: no parallel region (entering one costs more than a microsecond even for a team of one)
+        step_phases(0, 1, error);
+    }
+    if (error) std::rethrow_exception(error);
+    step_end();
+}
+
+std::size_t Simulation::run(std::size_t max_steps, const std::function<bool()>& after_step) {
+    if (!initialized_) throw std::logic_error("Simulation::run() called before initialize()");
+    const int team = planned_team();
+    std::size_t done = 0;
+    if (team <= 1) {
+        while (done < max_steps) {
+            step();
+            ++done;
+            if (after_step && !after_step()) break;
+        }
+        return done;
+    }
+#ifdef _OPENMP
+    // One parallel region for all the steps: thread 0 runs the serial parts (the end of a step,
+    // after_step, the start of the next) while the others wait at a spin barrier. The arithmetic and
+    // its order are those of step(), so the results are bitwise the same.
+    std::exception_ptr error;
+    bool more = false, stop = false;
+#pragma omp parallel num_threads(team)
+    {
+        const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
+        const unsigned unt = static_cast<unsigned>(nt);
+        while (true) {
+            if (tid == 0) {
+                more = !error && !stop && done < max_steps;
+                if (more) {
+                    try {
+                        step_begin(nt);
+                    } catch (...) {
+                        error = std::current_exception();
+                        more = false;
+                    }
+                }
+            }
+            barrier_.wait(unt, tid);
+            if (!more) break;  // `more` is written again only after the barriers of step_phases
+            step_phases(tid, nt, error);
+            barrier_.wait(unt, tid);
+            if (tid == 0 && !error) {
+                try {
+                    balance_team(nt);
+                    step_end();
+                    ++done;
+                    if (after_step && !after_step()) stop = true;
+                } catch (...) {
+                    error = std::current_exception();
+                }
+            }
+        }
+    }
+    if (error) std::rethrow_exception(error);
+#endif
+    return done;
+}
+
+void Simulation::step_begin(int team) {
     const std::size_t n = state.size();
     if (!forces_zero_ || state.f.size() != n) {  // the first step (later steps find them zeroed)
         for (std::size_t p = 0; p < n; ++p) {
@@ -142,58 +232,93 @@ void Simulation::step() {
         }
     }
     forces_zero_ = false;
-    const bool any_contacts = options.contacts || !tools.empty();
-    const std::size_t n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
-    integrate_sums_.resize(kSums * n_chunks);
-    // The serial part between the bond gather and the rest: failures recorded (the neighbour list is
-    // rebuilt in this step if any bond broke), the energy they and the bond damping take. It touches
-    // no particle load, so thread 0 runs it while the other threads still gather.
-    auto between = [&] {
-        const std::size_t newly_broken = bonds.end_apply(state, time_);
-        if (newly_broken > 0) contacts_.invalidate_now();
-        // softening damage dissipates without breaking: added every step when any bond softens
-        if (newly_broken > 0 || bonds.softening_active()) energy_.broken_bonds += bonds.last_broken_energy();
-        if (has_bond_damping_) energy_.bond_damping += bonds.damping_power() * dt_;
-    };
-    if (any_contacts) contacts_.prepare(state, tools, options.contacts);
-    int team = 1;
-#ifdef _OPENMP
-    if (!omp_in_parallel()) team = omp_get_max_threads();
-#endif
+    integrate_sums_.resize(kSums * ((n + kParticleChunk - 1) / kParticleChunk));
+    if (options.contacts || !tools.empty()) contacts_.prepare(state, tools, options.contacts);
     bonds.begin_apply(state, team);
-    // The whole step as one parallel region: the neighbour-list check and the bonds (evaluate, barrier,
-    // gather), the serial part by thread 0, a barrier, then contacts, gather, integration and zeroing
-    // per chunk (step_team). One region and spin barriers: entering a region costs about 3 us on the
-    // development machine, an OpenMP barrier 1.4 us, against 30 us for a step of the 828-sphere tube
-    // on one core.
-#ifdef _OPENMP
-    if (team > 1) {
-        std::exception_ptr error;
-#pragma omp parallel num_threads(team)
-        {
-            const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
-            if (any_contacts) contacts_.team_moved(state, tid, nt);
-            bonds.team_apply(state, tid, nt, barrier_);
-            if (tid == 0) {
-                try {
-                    between();
-                } catch (...) {
-                    error = std::current_exception();
-                }
-            }
-            barrier_.wait(static_cast<unsigned>(nt));
-            if (!error) step_team(tid, nt);
+}
+
+void Simulation::step_phases(int tid, int nt, std::exception_ptr& error) {
+    // the neighbour-list check and the bonds (evaluate, barrier, gather); the serial part by thread 0;
+    // a barrier; then contacts, gather, integration and zeroing per chunk (step_team)
+    const std::uint64_t t0 = nt > 1 ? team_ticks() : 0;
+    const TeamPart part{tid, nt, nt > 1 && team_bounds_.size() == static_cast<std::size_t>(nt) + 1 ? team_bounds_.data() : nullptr};
+    const bool any_contacts = options.contacts || !tools.empty();
+    if (any_contacts) contacts_.team_moved(state, part);
+    bonds.team_apply(state, part, barrier_);
+    if (tid == 0) {
+        // Failures recorded (the neighbour list is rebuilt in this step if any bond broke), the energy
+        // they and the bond damping take. No particle load is touched: the other threads may still
+        // be gathering.
+        try {
+            const std::size_t newly_broken = bonds.end_apply(state, time_);
+            if (newly_broken > 0) contacts_.invalidate_now();
+            // softening damage dissipates without breaking: added every step when any bond softens
+            if (newly_broken > 0 || bonds.softening_active()) energy_.broken_bonds += bonds.last_broken_energy();
+            if (has_bond_damping_) energy_.bond_damping += bonds.damping_power() * dt_;
+        } catch (...) {
+            error = std::current_exception();
         }
-        if (error) std::rethrow_exception(error);
-    } else
-#endif
-    {
-        // one thread: no parallel region (entering one costs more than a microsecond even for a team of one)
-        if (any_contacts) contacts_.team_moved(state, 0, 1);
-        bonds.team_apply(state, 0, 1, barrier_);
-        between();
-        step_team(0, 1);
     }
+    barrier_.wait(static_cast<unsigned>(nt), tid);
+    if (!error) step_team(part);
+    if (nt > 1 && static_cast<std::size_t>(tid) < team_work_.size()) {
+        // this step's work of the thread: its time in the phases less its waits at the barriers
+        const std::uint64_t total = team_ticks() - t0, waited = barrier_.take_waited(tid);
+        team_work_[static_cast<std::size_t>(tid)].ticks = total > waited ? total - waited : 0;
+    }
+}
+
+void Simulation::set_team_bounds(const std::vector<double>& bounds) {
+    bool ok = bounds.size() >= 2 && bounds.front() == 0.0 && bounds.back() == 1.0 &&
+              bounds.size() - 1 <= static_cast<std::size_t>(TeamBarrier::kTracked);
+    for (std::size_t k = 1; ok && k < bounds.size(); ++k) ok = bounds[k] >= bounds[k - 1];
+    if (!ok)
+        throw std::invalid_argument("Simulation::set_team_bounds: the cuts must start at 0, end at 1, not decrease, "
+                                    "and be at most " + std::to_string(TeamBarrier::kTracked + 1) + " values");
+    team_bounds_ = bounds;
+    team_work_.assign(bounds.size() - 1, TeamWork{});
+}
+
+void Simulation::balance_team(int nt) {
+    // Cores of one machine are not always equally fast (virtual machines, hybrid CPUs): the parts are
+    // resized so that every thread works equally long. A thread's speed is its share over its work
+    // time; the new shares are proportional to the speeds, reached by an exponential filter so that a
+    // single disturbed step moves them little. Only which thread takes a unit changes, never what the
+    // unit computes: results stay bitwise the same.
+    const std::size_t unt = static_cast<std::size_t>(nt);
+    if (nt <= 1 || nt > TeamBarrier::kTracked) return;
+    if (team_bounds_.size() != unt + 1 || team_work_.size() != unt) {
+        team_bounds_.resize(unt + 1);
+        for (std::size_t k = 0; k <= unt; ++k) team_bounds_[k] = static_cast<double>(k) / static_cast<double>(nt);
+        team_work_.assign(unt, TeamWork{});
+        return;
+    }
+    if (!options.balance_threads) return;
+    double speed[TeamBarrier::kTracked], total = 0;
+    for (std::size_t k = 0; k < unt; ++k) {
+        const double work = static_cast<double>(team_work_[k].ticks);
+        if (!(work > 0)) return;  // a thread without a measurement (the first step, an error)
+        speed[k] = (team_bounds_[k + 1] - team_bounds_[k]) / work;
+        total += speed[k];
+    }
+    constexpr double kGain = 0.2;                 // filter weight of the newest step
+    const double floor = 0.2 / static_cast<double>(nt);  // no thread's share below a fifth of equal
+    double acc = 0, shares[TeamBarrier::kTracked], sum = 0;
+    for (std::size_t k = 0; k < unt; ++k) {
+        const double old = team_bounds_[k + 1] - team_bounds_[k];
+        shares[k] = std::max(floor, old + kGain * (speed[k] / total - old));
+        sum += shares[k];
+    }
+    for (std::size_t k = 0; k < unt; ++k) {
+        team_bounds_[k] = acc;
+        acc += shares[k] / sum;
+    }
+    team_bounds_[unt] = 1.0;
+}
+
+void Simulation::step_end() {
+    const bool any_contacts = options.contacts || !tools.empty();
+    const std::size_t n_chunks = (state.size() + kParticleChunk - 1) / kParticleChunk;
     ContactStats cs;
     if (any_contacts) cs = contacts_.finish(tools, dt_);  // rethrows a failed neighbour-list rebuild
     contact_stats_ = cs;
@@ -234,14 +359,13 @@ void Simulation::step() {
     check_blow_up(steps_ % static_cast<std::size_t>(options.check_interval) == 0);
 }
 
-void Simulation::step_team(int tid, int nt) {
+void Simulation::step_team(const TeamPart& part) {
     const bool any_contacts = options.contacts || !tools.empty();
-    if (any_contacts && !contacts_.team_pairs(state, bonds, dt_, tid, nt, barrier_)) return;  // finish() rethrows
+    if (any_contacts && !contacts_.team_pairs(state, bonds, dt_, part, barrier_)) return;  // finish() rethrows
     const std::size_t n = state.size();
     const std::size_t n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
-    // contiguous ranges of chunks per thread (the ranges depend on nt, what a chunk computes does not)
-    const std::size_t c0 = n_chunks * static_cast<std::size_t>(tid) / static_cast<std::size_t>(nt);
-    const std::size_t c1 = n_chunks * static_cast<std::size_t>(tid + 1) / static_cast<std::size_t>(nt);
+    // contiguous ranges of chunks per thread (the ranges depend on the team, what a chunk computes does not)
+    const std::size_t c0 = part.begin(n_chunks), c1 = part.end(n_chunks);
     const Vec3* roll = any_contacts ? contacts_.rolling_torques().data() : nullptr;
     for (std::size_t c = c0; c < c1; ++c) {
         const std::size_t p0 = c * kParticleChunk, p1 = std::min(n, p0 + kParticleChunk);
@@ -460,10 +584,11 @@ void Simulation::check_blow_up(bool full) {
 }
 
 void Simulation::run_until(double t_end, const std::function<void(const Simulation&)>& observer, std::size_t every) {
-    while (time_ + 0.5 * dt_ < t_end) {
-        step();
-        if (observer && every > 0 && steps_ % every == 0) observer(*this);
-    }
+    if (time_ + 0.5 * dt_ < t_end)
+        run(std::numeric_limits<std::size_t>::max(), [&] {
+            if (observer && every > 0 && steps_ % every == 0) observer(*this);
+            return time_ + 0.5 * dt_ < t_end;
+        });
     if (observer) observer(*this);
 }
 

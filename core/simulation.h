@@ -9,6 +9,7 @@
 #include "core/energy_account.h"
 #include "core/tool.h"
 
+#include <exception>
 #include <functional>
 #include <stdexcept>
 #include <string>
@@ -28,6 +29,7 @@ struct SimulationOptions {
     double runaway_factor = 100;     ///< blow-up when kinetic + strain energy exceeds this factor times (initial energy + work in)
     double energy_floor = 1e-9;      ///< [J] absolute floor of that energy scale
     int check_interval = 100;        ///< [steps] how often the blow-up check runs (NaN is checked every step)
+    bool balance_threads = true;     ///< resize the threads' parts of a step to their measured speeds (results do not change)
 };
 void validate(const SimulationOptions& o);
 
@@ -57,6 +59,11 @@ class Simulation {
     /// One time step. Forces and torques are accumulated in state.f / state.t, which are the step's
     /// scratch: step() leaves them zero for the next step (they are not the last step's loads).
     void step();
+    /// Up to max_steps steps; after each, after_step (may be empty) is called and the run stops when it
+    /// returns false. Returns the steps taken. With several threads the steps run in one parallel
+    /// region and after_step on thread 0 inside it (it must not start threads that wait for the
+    /// team); results are bitwise those of step() in a loop. Exceptions propagate after the region.
+    std::size_t run(std::size_t max_steps, const std::function<bool()>& after_step = {});
     /// Step until time >= t_end; `observer` (may be empty) is called every `every` steps and at the end.
     void run_until(double t_end, const std::function<void(const Simulation&)>& observer = {}, std::size_t every = 0);
 
@@ -69,15 +76,32 @@ class Simulation {
     const EnergyAccount& update_energy();
     const ContactStats& contact_stats() const { return contact_stats_; }
     std::size_t neighbour_builds() const { return contacts_.neighbour_builds(); }
+    /// Cuts of the threads' parts of the work after the last multi-threaded step (nt + 1 fractions
+    /// from 0 to 1; empty before one): thread k takes [bounds[k], bounds[k+1]) of every list.
+    const std::vector<double>& team_bounds() const { return team_bounds_; }
+    /// Set those cuts (for a team of bounds.size() - 1 threads; 0 first, 1 last, non-decreasing;
+    /// std::invalid_argument otherwise). Balancing goes on from them unless options.balance_threads is off.
+    void set_team_bounds(const std::vector<double>& bounds);
 
    private:
     /// Partial sums per particle chunk: kinetic energy, powers of external loads, local damping,
     /// viscous damping, constraints; rolling-torque power before and after the update.
     static constexpr std::size_t kSums = 7;
-    /// The part of a step after the bonds, run by thread tid of a team of nt (nt = 1: a lone thread):
+    /// The part of a step after the bonds, run by every thread of the team (part; a lone thread: TeamPart{}):
     /// contacts, then per particle chunk the gathered loads, the leapfrog update and the zeroing of
     /// f / t for the next step. Fixed chunks, partial sums per chunk: independent of nt.
-    void step_team(int tid, int nt);
+    void step_team(const TeamPart& part);
+    /// OpenMP threads a step started here would have (1 inside a parallel region).
+    int planned_team() const;
+    /// A step in three parts: step_begin (serial: scratch, contact and bond preparation for a team of
+    /// at most `team`), step_phases (every thread of the team; a failure of the serial part is stored
+    /// in `error` by thread 0), step_end (serial: contact sums, energy account, tools, time, blow-up
+    /// check).
+    void step_begin(int team);
+    void step_phases(int tid, int nt, std::exception_ptr& error);
+    void step_end();
+    /// After a step's phases, serial: resize the threads' parts to their measured speeds.
+    void balance_team(int nt);
     /// Leapfrog update of the particles of chunk c (kParticleChunk each), partial sums to sums[0..4].
     void integrate_chunk(std::size_t c, double* sums);
     /// Leapfrog update of particles [p0, p1); writes kinetic energy and the powers of the terms in use
@@ -98,6 +122,11 @@ class Simulation {
     std::vector<double> integrate_sums_;  // kSums per particle chunk
     bool forces_zero_ = false;            // state.f / state.t were left zero by the last step
     TeamBarrier barrier_;                 // of the step's parallel region
+    struct alignas(64) TeamWork {
+        std::uint64_t ticks = 0;
+    };
+    std::vector<double> team_bounds_;    // cuts of the threads' parts (TeamPart), nt + 1 fractions
+    std::vector<TeamWork> team_work_;    // per thread: work ticks of the last step
 };
 
 }  // namespace stalk

@@ -95,18 +95,25 @@ int team_size() {
     return n;
 }
 
-Trace crush(const TubeSpec& spec, int threads) {
+/// How the steps are driven: Simulation::run_until (one parallel region for the run, the threads'
+/// parts balanced to their speeds), step() in a loop (a region per step), or run_until with the parts
+/// pinned to a lopsided split (thread 0 takes a fifth of every list).
+enum class Driver { Run, StepLoop, Lopsided };
+
+Trace crush(const TubeSpec& spec, int threads, Driver driver = Driver::Run) {
     const int saved = omp_get_max_threads();
     omp_set_dynamic(0);
     omp_set_num_threads(threads);
     REQUIRE(team_size() == threads);
     Simulation sim = make_crushed_tube(spec);
+    if (driver == Driver::Lopsided) {
+        sim.options.balance_threads = false;
+        sim.set_team_bounds({0.0, 0.2, 1.0});
+    }
     sim.initialize();
     Trace tr;
     tr.initially_broken = sim.initially_broken();
-    sim.run_until(
-        kCrushTime,
-        [&tr](const Simulation& s) {
+    const auto observe = [&tr](const Simulation& s) {
             for (const Tool& t : s.tools) tr.tool_forces.push_back(t.force);
             const EnergyAccount& e = s.energy();  // reductions over particles, pairs and tool contacts
             const ContactStats& c = s.contact_stats();
@@ -116,8 +123,17 @@ Trace crush(const TubeSpec& spec, int threads) {
                              static_cast<double>(c.active), static_cast<double>(c.tool_active)})
                 tr.energies.push_back(x);
             tr.active_contacts_max = std::max(tr.active_contacts_max, s.contact_stats().active);
-        },
-        50);
+    };
+    if (driver == Driver::StepLoop) {  // what run_until does, one step() at a time
+        while (sim.time() + 0.5 * sim.dt() < kCrushTime) {
+            sim.step();
+            if (sim.steps() % 50 == 0) observe(sim);
+        }
+        observe(sim);
+    } else {
+        sim.run_until(kCrushTime, observe, 50);
+    }
+    if (driver == Driver::Lopsided) REQUIRE(sim.team_bounds() == std::vector<double>{0.0, 0.2, 1.0});
     tr.x = sim.state.x;
     tr.v = sim.state.v;
     tr.w = sim.state.w;
@@ -146,15 +162,9 @@ std::size_t count_mismatches(const std::vector<Vec3>& a, const std::vector<Vec3>
 
 }  // namespace
 
-TEST_CASE("crushing a bonded tube is bitwise identical with 1 and 2 OpenMP threads", "[determinism][openmp]") {
-    const TubeSpec spec;
-    const Trace one = crush(spec, 1);
-    const Trace two = crush(spec, 2);
-    // The scenario must exercise breaking and contacts, otherwise the comparison proves little.
-    const std::size_t dynamic_breaks = one.breaks.size() - one.initially_broken;
-    INFO("bonds broken during the run: " << dynamic_breaks << ", max active contacts: " << one.active_contacts_max);
-    REQUIRE(dynamic_breaks >= 5);
-    REQUIRE(one.active_contacts_max >= 1);
+namespace {
+/// Every recorded quantity of b equals a's bitwise.
+void check_same(const Trace& one, const Trace& two) {
     // Exact equality: any reordering of a floating-point sum would show up in the last bits.
     CHECK(count_mismatches(one.x, two.x) == 0);
     CHECK(count_mismatches(one.v, two.v) == 0);
@@ -167,6 +177,17 @@ TEST_CASE("crushing a bonded tube is bitwise identical with 1 and 2 OpenMP threa
     std::size_t energy_mismatches = 0;
     for (std::size_t k = 0; k < one.energies.size(); ++k) energy_mismatches += one.energies[k] != two.energies[k];
     CHECK(energy_mismatches == 0);
+}
+}  // namespace
+
+TEST_CASE("crushing a bonded tube is bitwise identical with 1 and 2 OpenMP threads", "[determinism][openmp]") {
+    const TubeSpec spec;
+    const Trace one = crush(spec, 1);
+    // The scenario must exercise breaking and contacts, otherwise the comparison proves little.
+    const std::size_t dynamic_breaks = one.breaks.size() - one.initially_broken;
+    INFO("bonds broken during the run: " << dynamic_breaks << ", max active contacts: " << one.active_contacts_max);
+    REQUIRE(dynamic_breaks >= 5);
+    REQUIRE(one.active_contacts_max >= 1);
     double tool_contacts_max = 0, rolling_dissipation = 0;  // the plate contacts and rolling terms are exercised
     for (std::size_t k = 0; k + 16 <= one.energies.size(); k += 16) {
         tool_contacts_max = std::max(tool_contacts_max, one.energies[k + 15]);
@@ -174,6 +195,11 @@ TEST_CASE("crushing a bonded tube is bitwise identical with 1 and 2 OpenMP threa
     }
     CHECK(tool_contacts_max > 0);
     CHECK(rolling_dissipation > 0);
+    SECTION("2 threads, one region for the run, parts balanced to the threads' speeds") {
+        check_same(one, crush(spec, 2, Driver::Run));
+    }
+    SECTION("2 threads, one region per step") { check_same(one, crush(spec, 2, Driver::StepLoop)); }
+    SECTION("2 threads, thread 0 pinned to a fifth of every list") { check_same(one, crush(spec, 2, Driver::Lopsided)); }
 }
 
 TEST_CASE("the same seed reproduces the run, another seed changes the break list", "[determinism][seed]") {
