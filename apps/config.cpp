@@ -377,6 +377,7 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
             s.number("machine_compliance_m_per_N", p.machine_compliance);
             s.number("seating_offset_m", p.seating_offset);
             s.number("gravity_m_per_s2", p.gravity);
+            s.number("time_step_fraction", p.time_step_fraction);
             s.finish();
         }
         {
@@ -556,6 +557,7 @@ json to_json(const StudyConfig& c) {
                              {"sample_every_m", b.sample_every},
                              {"machine_compliance_m_per_N", b.machine_compliance},
                              {"seating_offset_m", b.seating_offset},
+                             {"time_step_fraction", b.time_step_fraction},
                              {"gravity_m_per_s2", b.gravity}};
     const CompressionProtocol& cp = c.compression;
     j["tests"]["compression"] = {{"end_deflection", cp.end_deflection},

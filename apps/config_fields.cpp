@@ -93,6 +93,7 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"tests.cutting.local_damping", "/tests/cutting/local_damping"},
             {"tests.cutting.viscous_damping", "/tests/cutting/viscous_damping"},
             {"tests.cutting.time_step_fraction", "/tests/cutting/time_step_fraction"},
+            {"tests.bending.time_step_fraction", "/tests/bending/time_step_fraction"},
             {"simulation.time_step", "/simulation/time_step_s"},
             {"simulation.time_step_fraction", "/simulation/time_step_fraction"},
             {"simulation.local_damping", "/simulation/local_damping"},

@@ -40,7 +40,7 @@ struct BendingProtocol {
     double span = 0.100;            ///< support distance [m] (physics.md §7 plans with 100 mm)
     double support_radius = 0.005;  ///< [m]
     double anvil_radius = 0.005;    ///< [m]
-    double speed = 0.25;            ///< anvil speed [m/s]; quasi-static with simulation.local_damping 0.7 (README: convergence)
+    double speed = 0.125;           ///< anvil speed [m/s]; quasi-static with simulation.local_damping 0.7 (README: convergence)
     double end_displacement = 0.020;///< anvil travel before unloading [m]
     bool unload = true;             ///< move the anvil back until it leaves the specimen
     double sample_every = 1e-4;     ///< curve sample spacing in anvil travel [m]
@@ -57,6 +57,11 @@ struct BendingProtocol {
     /// are raised to touch the specimen (it rests on them from the start; it settles during the first
     /// steps); its weight (~0.3 N) loads the supports, the anvil sees it only through the curve's start.
     double gravity = 0;
+    /// Fraction of the critical time step during the bending test, in (0, 1], instead of
+    /// simulation.time_step_fraction (an explicit simulation.time_step still wins). At 0.45 instead
+    /// of 0.3 the 32-seed mean peak at 0.125 m/s moves by 0.4 % (README: convergence study); the
+    /// larger step pays for the slower anvil.
+    double time_step_fraction = 0.45;
 };
 
 struct CompressionProtocol {

@@ -55,6 +55,8 @@ void validate(const BendingProtocol& p, double diameter) {
         fail_field("tests.bending.span", "> 2 support_radius (otherwise the two support cylinders overlap)", p.span);
     require_at_least("tests.bending.machine_compliance", p.machine_compliance, 0.0);
     require_at_least("tests.bending.seating_offset", p.seating_offset, 0.0);
+    if (!(p.time_step_fraction > 0 && p.time_step_fraction <= 1))
+        fail_field("tests.bending.time_step_fraction", "in (0, 1]", p.time_step_fraction);
     require_at_least("tests.bending.gravity", p.gravity, 0.0);
 }
 

@@ -79,6 +79,7 @@ TestRun run_bending(const SpecimenSpec& spec, const MaterialSpec& mat, const Ben
     tr.run.test = "bending";
     tr.run.seed = seed;
     Simulation sim = detail::make_specimen_simulation(spec, mat, seed, opt, tr.run.specimen);
+    sim.options.time_step_fraction = p.time_step_fraction;  // the bending test's own (BendingProtocol)
     if (p.span >= tr.run.specimen.model_length)
         fail_field("tests.bending.span", "< the specimen length", p.span);
     detail::add_bending_tools(sim, spec, mat, p);

@@ -104,6 +104,7 @@ StudyConfig all_changed() {
     c.cutting.local_damping = 0.2;
     c.cutting.viscous_damping = 3.0;
     c.cutting.time_step_fraction = 0.1;
+    c.bending.time_step_fraction = 0.4;
     c.run.simulation.time_step = 1e-7;
     c.run.simulation.time_step_fraction = 0.2;
     c.run.simulation.local_damping = 0.05;

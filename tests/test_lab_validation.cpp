@@ -13,6 +13,10 @@ TEST_CASE("overlapping tools and bad protocol values are refused", "[lab][valida
     b = BendingProtocol{};
     b.speed = -1;
     CHECK_THROWS_WITH(validate(b, 0.0182), Catch::Contains("tests.bending.speed") && Catch::Contains("> 0"));
+    b = BendingProtocol{};
+    b.time_step_fraction = 1.5;
+    CHECK_THROWS_WITH(validate(b, 0.0182), Catch::Contains("tests.bending.time_step_fraction") &&
+                                               Catch::Contains("(0, 1]") && Catch::Contains("1.5"));
     CuttingProtocol c;
     c.support_span = 0.010;  // 2 x 5 mm supports + 1 mm knife do not fit in 10 mm
     CHECK_THROWS_WITH(validate(c, 0.0182), Catch::Contains("tests.cutting.support_span") && Catch::Contains("overlap"));
