@@ -176,8 +176,8 @@ void BondSet::begin_apply(const ParticleState& s, int team_size) {
     team_broken_.assign(static_cast<std::size_t>(std::max(1, team_size)), TeamCount{});
     softened_broken_ = 0;
     BondKernelArgs& a = args_;
-    // the kernel writes through these into the particle state the team then works on (s is the
-    // state passed to team_apply; begin_apply only records where its arrays are)
+    // the kernel reads the particle state through these (team_apply must be given the same state)
+    // and writes only the packed outputs and records
     a.x = s.x.data()->data();
     a.q = s.q.data()->coeffs().data();
     a.v = s.v.data()->data();
@@ -201,7 +201,11 @@ void BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
         evaluate_bond_blocks(args_, part.begin(n_blocks), part.end(n_blocks));
     barrier.wait(nt, part.tid);
     if (softening_) {  // needs every block's outputs; serial in bond order
-        if (part.tid == 0) softened_broken_ = soften();
+        if (part.tid == 0) {
+            const std::uint64_t t0 = team_ticks();
+            softened_broken_ = soften();
+            barrier.exclude(0, team_ticks() - t0);
+        }
         barrier.wait(nt, part.tid);
     }
     // 2. gather per particle in CSR order (deterministic whatever the thread count)

@@ -159,11 +159,13 @@ bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double
     for (std::size_t c = 0; c < n_chunks_ && !rebuild_now; ++c) rebuild_now = moved_[c] != 0;
     if (rebuild_now) {  // every thread took the same decision
         if (tid == 0) {
+            const std::uint64_t t0 = team_ticks();
             try {
                 rebuild(s, bonds);
             } catch (...) {
                 rebuild_error_ = std::current_exception();
             }
+            barrier.exclude(0, team_ticks() - t0);
         }
         barrier.wait(static_cast<unsigned>(nt), tid);
         if (rebuild_error_) return false;

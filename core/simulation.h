@@ -98,6 +98,9 @@ class Simulation {
     /// in `error` by thread 0), step_end (serial: contact sums, energy account, tools, time, blow-up
     /// check).
     void step_begin(int team);
+    /// The team phases must not throw: an exception cannot leave an OpenMP region (std::terminate),
+    /// and catching it in one thread would leave the others at a barrier. Only the serial parts run
+    /// by thread 0 are caught (into `error`) and rethrown after the region.
     void step_phases(int tid, int nt, std::exception_ptr& error);
     void step_end();
     /// After a step's phases, serial: resize the threads' parts to their measured speeds.

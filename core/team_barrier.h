@@ -59,6 +59,11 @@ class TeamBarrier {
         }
         if (tid >= 0 && tid < kTracked) waited_[tid].ticks += team_ticks() - t0;
     }
+    /// Count `ticks` of thread tid as waiting: a serial section it runs while the others wait at the
+    /// next barrier (that time is spent whatever the parts, so it must not shrink the thread's part).
+    void exclude(int tid, std::uint64_t ticks) {
+        if (tid >= 0 && tid < kTracked) waited_[tid].ticks += ticks;
+    }
     /// Ticks thread tid has waited since the last call (0 for an untracked thread); resets them.
     std::uint64_t take_waited(int tid) {
         if (tid < 0 || tid >= kTracked) return 0;

@@ -25,6 +25,8 @@ struct TubeSpec {
     std::uint64_t seed = 42;
     double cov = 0.5;
     double plate_speed = 0.5;  // [m/s] each plate
+    double softening = 0;      // BondMaterial::softening (0: brittle)
+    bool particle_contacts = true;
 };
 
 /// 6 rings of 12 touching spheres (ring axis z), ring and axial bonds with strengths drawn by
@@ -52,6 +54,7 @@ Simulation make_crushed_tube(const TubeSpec& t) {
     spec.cov_compressive = spec.cov_tensile = spec.cov_shear = t.cov;
     const std::vector<BondStrength> s = draw_bond_strengths(spec, t.seed, pairs.size());
     BondMaterial bm;  // E = 1 GPa
+    bm.softening = t.softening;
     for (std::size_t b = 0; b < pairs.size(); ++b)
         sim.bonds.add(sim.state, pairs[b].first, pairs[b].second, bm,
                       BondLimits{s[b].compressive, s[b].tensile, s[b].shear});
@@ -62,7 +65,7 @@ Simulation make_crushed_tube(const TubeSpec& t) {
     cm.friction = 0.3;
     cm.rolling_friction = 0.01;
     sim.options.particle_material = cm;
-    sim.options.contacts = true;
+    sim.options.contacts = t.particle_contacts;
     const double y0 = rc + R;  // plates touch the outermost spheres
     Tool lower = make_plane("lower", Vec3(0, -y0, 0), Vec3::UnitY(), cm);
     Tool upper = make_plane("upper", Vec3(0, y0, 0), -Vec3::UnitY(), cm);
@@ -200,6 +203,30 @@ TEST_CASE("crushing a bonded tube is bitwise identical with 1 and 2 OpenMP threa
     }
     SECTION("2 threads, one region per step") { check_same(one, crush(spec, 2, Driver::StepLoop)); }
     SECTION("2 threads, thread 0 pinned to a fifth of every list") { check_same(one, crush(spec, 2, Driver::Lopsided)); }
+}
+
+TEST_CASE("softening bonds and tool-only contacts give the same run on 1 and 2 threads", "[determinism][openmp]") {
+    // Two paths the brittle crush does not take: the serial softening pass between the bond barriers,
+    // and a run without particle-particle contacts (no pair phase, no pair barrier).
+    SECTION("softening bonds (damage pass by thread 0, an extra barrier)") {
+        TubeSpec spec;
+        spec.softening = 0.5;
+        const Trace one = crush(spec, 1);
+        REQUIRE(one.breaks.size() - one.initially_broken >= 1);  // damage ran to failure somewhere
+        double softening_loss = 0;
+        for (std::size_t k = 10; k < one.energies.size(); k += 16) softening_loss = one.energies[k];
+        CHECK(softening_loss > 0);  // broken_bonds energy: damage dissipated
+        check_same(one, crush(spec, 2));
+        check_same(one, crush(spec, 2, Driver::StepLoop));
+    }
+    SECTION("particle-particle contacts off: only the plates touch the particles") {
+        TubeSpec spec;
+        spec.particle_contacts = false;
+        const Trace one = crush(spec, 1);
+        CHECK(one.active_contacts_max == 0);
+        check_same(one, crush(spec, 2));
+        check_same(one, crush(spec, 2, Driver::Lopsided));
+    }
 }
 
 TEST_CASE("the same seed reproduces the run, another seed changes the break list", "[determinism][seed]") {
