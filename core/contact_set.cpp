@@ -211,7 +211,8 @@ bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double
         }
         pair_partials_[pc] = sum;
     }
-    if (np > 0) barrier.wait(static_cast<unsigned>(nt), tid);  // every pair result is in place before any particle gathers
+    // every pair result is in place before any particle gathers (no pairs: nothing to wait for)
+    if (np > 0) barrier.wait(static_cast<unsigned>(nt), tid);
     return true;
 }
 

@@ -242,7 +242,8 @@ void Simulation::step_phases(int tid, int nt, std::exception_ptr& error) {
     // a barrier; then contacts, gather, integration and zeroing per chunk (step_team)
     const std::uint64_t t0 = nt > 1 ? team_ticks() : 0;
     if (nt > 1) (void)barrier_.take_waited(tid);  // run()'s waits between steps are nobody's work
-    const TeamPart part{tid, nt, nt > 1 && team_bounds_.size() == static_cast<std::size_t>(nt) + 1 ? team_bounds_.data() : nullptr};
+    const bool cuts = nt > 1 && team_bounds_.size() == static_cast<std::size_t>(nt) + 1;
+    const TeamPart part{tid, nt, cuts ? team_bounds_.data() : nullptr};  // no cuts yet: equal parts
     const bool any_contacts = options.contacts || !tools.empty();
     if (any_contacts) contacts_.team_moved(state, part);
     bonds.team_apply(state, part, barrier_);
