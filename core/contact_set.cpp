@@ -102,7 +102,6 @@ void ContactSet::rebuild(const ParticleState& s, const BondSet& bonds) {
     force_rebuild_ = false;
 }
 
-
 void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool particles) {
     n_ = s.size();
     n_chunks_ = (n_ + kParticleChunk - 1) / kParticleChunk;

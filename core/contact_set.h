@@ -47,11 +47,9 @@ class ContactSet {
    public:
     /// skin [m] of the Verlet list (> 0).
     void setup(const ParticleState& s, const ContactMaterial& particle_material, double skin);
-    /// Force the neighbour list to be rebuilt at the next step (after bonds broke).
-    void invalidate() { force_rebuild_ = true; }
     /// Bonds broke in the current step, after prepare(): the list is rebuilt in this step's
     /// team_pairs() (bonded pairs are excluded from it) and not again at the next prepare().
-    void invalidate_now() {
+    void invalidate() {
         force_rebuild_ = true;
         stale_ = particles_;
     }

@@ -73,7 +73,7 @@ TimeStepEstimate Simulation::estimate_time_step() const {
     double lam = 0;
     for (std::size_t p = 0; p < n; ++p) lam = std::max({lam, lam_t[p], lam_r[p]});
     if (lam > 0) est.bonds = 2.0 / std::sqrt(lam);
-    if (options.contacts || !tools.empty()) {
+    if (any_contacts()) {
         const ContactMaterial& m = options.particle_material;
         const double G = m.youngs_modulus / (2.0 * (1.0 + m.poisson));
         for (std::size_t p = 0; p < n; ++p) {
@@ -103,7 +103,7 @@ void Simulation::initialize() {
     }
     double min_r = INFINITY;
     for (double r : state.radius) min_r = std::min(min_r, r);
-    if (options.contacts || !tools.empty())
+    if (any_contacts())
         contacts_.setup(state, options.particle_material, options.neighbour_skin > 0 ? options.neighbour_skin : 0.2 * min_r);
     // initial stored energy (bonds may be created pre-strained, e.g. an initial mode shape)
     energy_ = EnergyAccount{};
@@ -140,41 +140,24 @@ int Simulation::planned_team() const {
     return 1;
 }
 
-void Simulation::step() {
-    if (!initialized_) throw std::logic_error("Simulation::step() called before initialize()");
-    const int team = planned_team();
-    step_begin(team);
+void Simulation::step() { run(1); }
+
+void Simulation::step_serial() {
+    // one thread: no parallel region (entering one costs more than a microsecond even for a team of one)
+    step_begin(1);
     std::exception_ptr error;
-    int team_ran = 1;
-    // The whole step as one parallel region (run() holds one region over many steps). Entering a
-    // region costs about 3 us on the development machine, an OpenMP barrier 1.4 us, against 30 us for
-    // a step of the 828-sphere tube on one core: the phases are separated by spin barriers.
-#ifdef _OPENMP
-    if (team > 1) {
-#pragma omp parallel num_threads(team)
-        {
-            const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
-            step_phases(tid, nt, error);
-            if (tid == 0) team_ran = nt;
-        }
-        balance_team(team_ran);  // after the region: no thread is still working from the cuts
-    } else
-#endif
-    {
-        // one thread: no parallel region (entering one costs more than a microsecond even for a team of one)
-        step_phases(0, 1, error);
-    }
+    step_phases(0, 1, error);
     if (error) std::rethrow_exception(error);
     step_end();
 }
 
 std::size_t Simulation::run(std::size_t max_steps, const std::function<bool()>& after_step) {
-    if (!initialized_) throw std::logic_error("Simulation::run() called before initialize()");
+    if (!initialized_) throw std::logic_error("Simulation::step() / run() called before initialize()");
     const int team = planned_team();
     std::size_t done = 0;
     if (team <= 1) {
         while (done < max_steps) {
-            step();
+            step_serial();
             ++done;
             if (after_step && !after_step()) break;
         }
@@ -182,8 +165,10 @@ std::size_t Simulation::run(std::size_t max_steps, const std::function<bool()>& 
     }
 #ifdef _OPENMP
     // One parallel region for all the steps: thread 0 runs the serial parts (the end of a step,
-    // after_step, the start of the next) while the others wait at a spin barrier. The arithmetic and
-    // its order are those of step(), so the results are bitwise the same.
+    // after_step, the start of the next) while the others wait at a spin barrier. Entering a region
+    // costs about 3 us on the development machine, an OpenMP barrier 1.4 us, against 30 us for a step
+    // of the 828-sphere tube on one core: the phases are separated by spin barriers. The arithmetic
+    // and its order are those of one thread, so the results are bitwise the same.
     std::exception_ptr error;
     bool more = false, stop = false;
 #pragma omp parallel num_threads(team)
@@ -233,7 +218,7 @@ void Simulation::step_begin(int team) {
     }
     forces_zero_ = false;
     integrate_sums_.resize(kSums * ((n + kParticleChunk - 1) / kParticleChunk));
-    if (options.contacts || !tools.empty()) contacts_.prepare(state, tools, options.contacts);
+    if (any_contacts()) contacts_.prepare(state, tools, options.contacts);
     bonds.begin_apply(state, team);
 }
 
@@ -244,8 +229,7 @@ void Simulation::step_phases(int tid, int nt, std::exception_ptr& error) {
     if (nt > 1) (void)barrier_.take_waited(tid);  // run()'s waits between steps are nobody's work
     const bool cuts = nt > 1 && team_bounds_.size() == static_cast<std::size_t>(nt) + 1;
     const TeamPart part{tid, nt, cuts ? team_bounds_.data() : nullptr};  // no cuts yet: equal parts
-    const bool any_contacts = options.contacts || !tools.empty();
-    if (any_contacts) contacts_.team_moved(state, part);
+    if (any_contacts()) contacts_.team_moved(state, part);
     bonds.team_apply(state, part, barrier_);
     if (tid == 0) {
         // Failures recorded (the neighbour list is rebuilt in this step if any bond broke), the energy
@@ -253,7 +237,7 @@ void Simulation::step_phases(int tid, int nt, std::exception_ptr& error) {
         // be gathering.
         try {
             const std::size_t newly_broken = bonds.end_apply(state, time_);
-            if (newly_broken > 0) contacts_.invalidate_now();
+            if (newly_broken > 0) contacts_.invalidate();
             // softening damage dissipates without breaking: added every step when any bond softens
             if (newly_broken > 0 || bonds.softening_active()) energy_.broken_bonds += bonds.last_broken_energy();
             if (has_bond_damping_) energy_.bond_damping += bonds.damping_power() * dt_;
@@ -319,10 +303,10 @@ void Simulation::balance_team(int nt) {
 }
 
 void Simulation::step_end() {
-    const bool any_contacts = options.contacts || !tools.empty();
+    const bool with_contacts = any_contacts();
     const std::size_t n_chunks = (state.size() + kParticleChunk - 1) / kParticleChunk;
     ContactStats cs;
-    if (any_contacts) cs = contacts_.finish(tools, dt_);  // rethrows a failed neighbour-list rebuild
+    if (with_contacts) cs = contacts_.finish(tools, dt_);  // rethrows a failed neighbour-list rebuild
     contact_stats_ = cs;
     energy_.contact_damping += cs.damping_power * dt_;
     energy_.friction += cs.friction_power * dt_;
@@ -343,7 +327,7 @@ void Simulation::step_end() {
     energy_.local_damping += damp * dt;
     energy_.viscous_damping += visc * dt;
     energy_.work_constraints += con * dt;
-    if (any_contacts) {
+    if (with_contacts) {
         // rolling resistance dissipates -tau . omega at mid-step (omega before and after the update)
         for (std::size_t c = 0; c < n_chunks; ++c) roll_power -= sums[kSums * c + 5];
         for (std::size_t c = 0; c < n_chunks; ++c) roll_power -= sums[kSums * c + 6];
@@ -362,24 +346,24 @@ void Simulation::step_end() {
 }
 
 void Simulation::step_team(const TeamPart& part) {
-    const bool any_contacts = options.contacts || !tools.empty();
-    if (any_contacts && !contacts_.team_pairs(state, bonds, dt_, part, barrier_)) return;  // finish() rethrows
+    const bool with_contacts = any_contacts();
+    if (with_contacts && !contacts_.team_pairs(state, bonds, dt_, part, barrier_)) return;  // finish() rethrows
     const std::size_t n = state.size();
     const std::size_t n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
     // contiguous ranges of chunks per thread (the ranges depend on the team, what a chunk computes does not)
     const std::size_t c0 = part.begin(n_chunks), c1 = part.end(n_chunks);
-    const Vec3* roll = any_contacts ? contacts_.rolling_torques().data() : nullptr;
+    const Vec3* roll = with_contacts ? contacts_.rolling_torques().data() : nullptr;
     for (std::size_t c = c0; c < c1; ++c) {
         const std::size_t p0 = c * kParticleChunk, p1 = std::min(n, p0 + kParticleChunk);
         double* sums = integrate_sums_.data() + kSums * c;
-        if (any_contacts) {
+        if (with_contacts) {
             contacts_.chunk_loads(state, tools, c, time_, dt_);
             double pre = 0;
             for (std::size_t p = p0; p < p1; ++p) pre += roll[p].dot(state.w[p]);
             sums[5] = pre;
         }
         integrate_chunk(c, sums);
-        if (any_contacts) {
+        if (with_contacts) {
             double post = 0;
             for (std::size_t p = p0; p < p1; ++p) post += roll[p].dot(state.w[p]);
             sums[6] = post;

@@ -58,6 +58,7 @@ class Simulation {
 
     /// One time step. Forces and torques are accumulated in state.f / state.t, which are the step's
     /// scratch: step() leaves them zero for the next step (they are not the last step's loads).
+    /// The same as run(1): with several threads a parallel region for the one step.
     void step();
     /// Up to max_steps steps; after each, after_step (may be empty) is called and the run stops when it
     /// returns false. Returns the steps taken. With several threads the steps run in one parallel
@@ -91,6 +92,10 @@ class Simulation {
     /// contacts, then per particle chunk the gathered loads, the leapfrog update and the zeroing of
     /// f / t for the next step. Fixed chunks, partial sums per chunk: independent of nt.
     void step_team(const TeamPart& part);
+    /// Particle-particle contacts on, or any tool: the contact phases run.
+    bool any_contacts() const { return options.contacts || !tools.empty(); }
+    /// One step on a lone thread (no parallel region).
+    void step_serial();
     /// OpenMP threads a step started here would have (1 inside a parallel region).
     int planned_team() const;
     /// A step in three parts: step_begin (serial: scratch, contact and bond preparation for a team of
