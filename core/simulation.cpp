@@ -57,7 +57,7 @@ inline Quat rotation_increment(const Vec3& w, double dt) {
 TimeStepEstimate Simulation::estimate_time_step() const {
     TimeStepEstimate est;
     const std::size_t n = state.size();
-    std::vector<double> lam_t(n, 0.0), lam_r(n, 0.0);
+    std::vector<double> lam_t(n, 0.0), lam_r(n, 0.0), d_t(n, 0.0), d_r(n, 0.0);
     for (std::size_t b = 0; b < bonds.size(); ++b) {
         if (!bonds.intact[b]) continue;
         const BondSection& s = bonds.section[b];
@@ -68,11 +68,20 @@ TimeStepEstimate Simulation::estimate_time_step() const {
             // Gershgorin row sums of the mass-scaled stiffness M^-1/2 K M^-1/2 (neighbour taken with the same mass)
             lam_t[p] += std::max(2.0 * s.k_axial / m, 2.0 * s.k_shear / m + cross);
             lam_r[p] += std::max(2.0 * s.k_torsion / I, (s.k_near + std::abs(s.k_far)) / I + cross);
+            // the same bound on the mass-scaled viscous damping matrix (bond damping_ratio > 0): the shear
+            // damper acts on vj - vi - ((wi + wj)/2) x d, so it couples to both rotations with arm L0/2
+            const double dcross = s.c_shear * s.L0 / std::sqrt(m * I);
+            d_t[p] += 2.0 * std::max(s.c_axial, s.c_shear) / m + dcross;
+            d_r[p] += (2.0 * s.c_rot + 0.5 * s.c_shear * s.L0 * s.L0) / I + dcross;
         }
     }
-    double lam = 0;
-    for (std::size_t p = 0; p < n; ++p) lam = std::max({lam, lam_t[p], lam_r[p]});
-    if (lam > 0) est.bonds = 2.0 / std::sqrt(lam);
+    // Leapfrog with a viscous force c v on a mode of frequency w = sqrt(lam) and damping rate d = c/m is
+    // stable for lam dt^2 + 2 d dt < 4, i.e. dt < (sqrt(d^2 + 4 lam) - d) / lam (= 2/w (sqrt(1 + zeta^2) - zeta),
+    // zeta = d / (2 w)); undamped: 2/w. Both bounds grow with lam and d, so the per-particle bounds keep it safe.
+    auto limit = [](double lam, double d) {
+        return lam > 0 ? (std::sqrt(d * d + 4.0 * lam) - d) / lam : double(INFINITY);
+    };
+    for (std::size_t p = 0; p < n; ++p) est.bonds = std::min({est.bonds, limit(lam_t[p], d_t[p]), limit(lam_r[p], d_r[p])});
     if (any_contacts()) {
         const ContactMaterial& m = options.particle_material;
         const double G = m.youngs_modulus / (2.0 * (1.0 + m.poisson));

@@ -40,7 +40,7 @@ struct SimulationBlowUp : std::runtime_error {
 
 /// Stability estimate of the explicit scheme.
 struct TimeStepEstimate {
-    double bonds = INFINITY;     ///< [s] 2/omega_max from a Gershgorin bound on the bond stiffness (mass-scaled)
+    double bonds = INFINITY;     ///< [s] 2/omega_max from a Gershgorin bound on the bond stiffness (mass-scaled), reduced by viscous bond damping
     double contacts = INFINITY;  ///< [s] Rayleigh time step of the contact material (INFINITY without contacts)
     double critical() const { return bonds < contacts ? bonds : contacts; }
 };

@@ -85,3 +85,67 @@ TEST_CASE("bond damping: axial vibration of a bonded pair decays with log decrem
     CHECK(free.peaks.back() == Approx(free.peaks.front()).epsilon(1e-3));
     CHECK(free.energy.bond_damping == 0.0);
 }
+
+TEST_CASE("bond damping: the critical step accounts for the dashpots, so heavily damped chains stay stable",
+          "[bond][damping][stability]") {
+    // Leapfrog with a dashpot on a mode w is stable only for dt < 2/w (sqrt(1 + zeta^2) - zeta) (0.74 of the
+    // undamped 2/w at zeta 0.3, 0.41 at zeta 1). Before session 6 the estimate ignored the dashpots, and the
+    // example study's bond damping 0.3 blew up at step 100 with the bending test's 0.45 of that estimate.
+    auto chain = [](double zeta, double fraction) {
+        Simulation sim;
+        const double R = 1e-3;
+        const int n = 12;
+        for (int p = 0; p < n; ++p) sim.state.add_sphere(Vec3(2 * R * p, 0, 0), R, 1000.0);
+        BondMaterial mat;
+        mat.damping_ratio = zeta;
+        for (int p = 0; p + 1 < n; ++p) sim.bonds.add(sim.state, p, p + 1, mat, BondLimits{});
+        sim.options.contacts = false;
+        sim.options.time_step_fraction = fraction;
+        // alternating velocities (the highest modes) in every direction, and spins
+        for (int p = 0; p < n; ++p) {
+            const double sgn = p % 2 ? 1.0 : -1.0;
+            sim.state.v[p] = sgn * Vec3(0.01, 0.007, -0.005);
+            sim.state.w[p] = sgn * Vec3(3.0, -5.0, 4.0);
+        }
+        sim.initialize();
+        const double e0 = sim.update_energy().initial;
+        double worst = 0;
+        for (int k = 0; k < 4000; ++k) {
+            sim.step();
+            if (k % 100 == 99) {
+                const EnergyAccount e = sim.update_energy();
+                worst = std::max(worst, (e.kinetic + e.bond_strain) / e0);
+            }
+        }
+        return std::pair{sim.dt(), worst};
+    };
+    // the two-sphere axial mode: the estimate must not exceed its exact damped limit
+    for (double zeta : {0.3, 1.0}) {
+        Simulation pair;
+        pair.state.add_sphere(Vec3::Zero(), 1e-3, 1000.0);
+        pair.state.add_sphere(Vec3(2e-3, 0, 0), 1e-3, 1000.0);
+        BondMaterial mat;
+        mat.damping_ratio = zeta;
+        pair.bonds.add(pair.state, 0, 1, mat, BondLimits{});
+        pair.options.contacts = false;
+        const double omega = std::sqrt(pair.bonds.section[0].k_axial / (0.5 * pair.state.mass[0]));
+        const double exact = 2.0 / omega * (std::sqrt(1 + zeta * zeta) - zeta);
+        INFO("zeta " << zeta << ": estimate " << pair.estimate_time_step().bonds << " s, axial limit " << exact << " s");
+        CHECK(pair.estimate_time_step().bonds <= exact * (1 + 1e-12));
+    }
+    // a damped chain at 0.95 of the estimate loses energy (the dashpots only remove it); with the undamped
+    // estimate, 0.95 x 2/w exceeds the damped limit and the energy grows without bound
+    for (double zeta : {0.3, 1.0}) {
+        const auto [dt, worst] = chain(zeta, 0.95);
+        INFO("zeta " << zeta << ": largest (kinetic + strain) / initial " << worst);
+        CHECK(std::isfinite(worst));
+        CHECK(worst <= 1.0 + 1e-9);
+        // the damping shortens the step: at zeta 1 the bound is at most 0.5 of the undamped one
+        const auto [dt0, w0] = chain(0.0, 0.95);
+        // undamped near the limit the energy read at the half-step velocities swings by up to
+        // 1/(1 - (w dt/2)^2) ~ 10 without growing (leapfrog keeps a modified energy); a blow-up grows
+        // exponentially to many orders of magnitude within these 4000 steps
+        CHECK(w0 < 100.0);
+        if (zeta == 1.0) CHECK(dt <= 0.5 * dt0);
+    }
+}
