@@ -109,11 +109,13 @@ void add_bending_tools(Simulation& sim, const SpecimenSpec& spec, const Material
     if (p.gravity > 0) sim.options.gravity = Vec3(0, 0, -p.gravity);
     const double zb = bottom_surface(sim.state), zt = top_surface(sim.state);
     const double half = spec.diameter;  // cylinders are longer than the specimen is wide
-    // Support axis heights: under the specimen's bottom (zero gravity: the specimen is only held by the
-    // tools, as before); under gravity the support is raised until it touches the nearest sphere, so the
-    // specimen rests on it from the start instead of falling through the gap between the rings.
+    // Support axis heights: each support is raised until it touches the nearest sphere, so the specimen
+    // rests on it from the start, with or without gravity. (Before session 6 the supports sat at the
+    // specimen's lowest point without gravity and touched only under gravity: where a support falls
+    // between two rings that left a gap, 0.1 mm for the 40 mm test specimen on a 30 mm span and 2.6 um
+    // for the default one, i.e. a zero-force toe in today's model, and the gravity effect switched the
+    // geometry instead of adding the weight.)
     auto support_z = [&](double xs) {
-        if (!(p.gravity > 0)) return zb - p.support_radius;
         double z = INFINITY;  // rising from below, the support first touches the sphere with the lowest contact height
         for (std::size_t k = 0; k < sim.state.size(); ++k) {
             const double reach = sim.state.radius[k] + p.support_radius, dx = sim.state.x[k].x() - xs;

@@ -205,6 +205,16 @@ TEST_CASE("gravity: the specimen on the bending supports settles to a support re
     Simulation sim0 = detail::make_specimen_simulation(spec, mat, 1, opt, info);
     detail::add_bending_tools(sim0, spec, mat, p0);
     CHECK(sim0.options.gravity.norm() == 0.0);
+    // gravity adds the weight and nothing else: the supports sit where they do without it, touching the
+    // specimen (before session 6 they were 0.1 mm lower without gravity for this specimen and span)
+    for (int t = 0; t < 3; ++t) CHECK(sim0.tools[t].origin.z() == sim.tools[t].origin.z());
+    for (int t = 0; t < 2; ++t) {
+        double gap = INFINITY;  // clearance between the support and the nearest sphere
+        for (std::size_t k = 0; k < sim0.state.size(); ++k)
+            gap = std::min(gap, (sim0.state.x[k] - sim0.tools[t].origin).cwiseProduct(Vec3(1, 0, 1)).norm() -
+                                    sim0.state.radius[k] - p.support_radius);
+        CHECK(std::abs(gap) < 1e-12);
+    }
 }
 
 TEST_CASE("tool friction acts at the supports, the anvil, the plates and the knife", "[lab][effects]") {
