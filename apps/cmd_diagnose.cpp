@@ -103,12 +103,15 @@ std::vector<Plot> diagnosis_plots(const Diagnosis& d, const fs::path& plots) {
 }
 
 void print_summary(const Diagnosis& d) {
-    std::printf("%-12s %22s %22s\n", "test", "error before", "error after");
+    std::printf("%-12s %22s %22s %22s\n", "test", "calibrated model", "error before", "error after");
     for (std::size_t t = 0; t < d.initial.errors.size(); ++t) {
+        const TestError& c = d.calibrated.errors[t];
         const TestError& b = d.initial.errors[t];
         const TestError& a = d.final.errors[t];
-        std::printf("%-12s %13.4g +- %-6.2g %13.4g +- %-6.2g\n", b.test.c_str(), b.error, b.error_se, a.error, a.error_se);
+        std::printf("%-12s %13.4g +- %-6.2g %13.4g +- %-6.2g %13.4g +- %-6.2g\n", b.test.c_str(), c.error, c.error_se, b.error,
+                    b.error_se, a.error, a.error_se);
     }
+    if (d.options.polish) std::printf("(error before: the base model, the strengths refitted on chi2 (/diagnosis/polish))\n");
     std::printf("%s (%d model points, %.0f s)\n", d.conclusion.c_str(), d.evaluations, d.wall_seconds);
 }
 

@@ -464,6 +464,9 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
         s.integer("refit_iterations", o.refit_iterations);
         s.number("theta_step", o.theta_step);
         s.boolean("polish", o.polish);
+        s.integer("profile_points", o.profile_points);
+        s.integer("profile_candidates", o.profile_candidates);
+        s.integer("profile_expand", o.profile_expand);
         s.number("noise_floor", o.noise_floor);
         s.integer("mc_draws", o.mc_draws);
         s.unsigned64("mc_seed", o.mc_seed);

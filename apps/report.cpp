@@ -255,23 +255,35 @@ int cmd_report(const ReportArgs& a) {
         any = true;
         const json d = read_json(dir / "diagnosis.json");
         md << "## Diagnosis: " << d.at("conclusion").get<std::string>() << "\n\n";
-        md << "| test | error before | error after |\n|---|---|---|\n";
+        md << "| test | calibrated model | error before (base model) | error after |\n|---|---|---|---|\n";
         const json& eb = d.at("initial").at("errors");
         const json& ea = d.at("final").at("errors");
+        const json& ec = d.contains("calibrated") ? d.at("calibrated").at("errors") : eb;
+        auto cell = [](const json& e) {
+            std::ostringstream c;
+            c << e.at("error").get<double>() << " +- " << e.at("error_se").get<double>();
+            return c.str();
+        };
         for (auto it = eb.begin(); it != eb.end(); ++it)
-            md << "| " << it.key() << " | " << it->at("error").get<double>() << " +- " << it->at("error_se").get<double>() << " | "
-               << ea.at(it.key()).at("error").get<double>() << " +- " << ea.at(it.key()).at("error_se").get<double>() << " |\n";
+            md << "| " << it.key() << " | " << cell(ec.at(it.key())) << " | " << cell(*it) << " | " << cell(ea.at(it.key())) << " |\n";
         md << "\n";
         int round = 0;
         for (const json& r : d.at("rounds")) {
             md << "Round " << ++round << (r.at("chosen").get<std::string>().empty() ? ": nothing significant" : ": chose " + r.at("chosen").get<std::string>())
-               << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed |\n|---|---|---|---|---|---|\n";
-            for (const json& c : r.at("candidates"))
+               << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed | profile: best size, chi2 removed |\n|---|---|---|---|---|---|---|\n";
+            for (const json& c : r.at("candidates")) {
                 md << "| " << c.at("rank").get<int>() << " | " << c.at("effect").get<std::string>() << " | " << c.at("score_t").get<double>()
-                   << " | " << c.at("p").get<double>() << " | " << c.at("p_adjusted").get<double>() << " | " << c.at("unabsorbed").get<double>() << " |\n";
+                   << " | " << c.at("p").get<double>() << " | " << c.at("p_adjusted").get<double>() << " | " << c.at("unabsorbed").get<double>() << " | ";
+                if (c.contains("profile_gamma") && c.at("profile_gain").is_number())
+                    md << c.at("profile_gamma").get<double>() << " " << c.at("unit").get<std::string>() << ", " << c.at("profile_gain").get<double>();
+                md << " |\n";
+            }
             md << "\n";
             if (r.contains("delta_bic"))
-                md << "Refit: delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>() ? " (confirmed)" : r.value("error_improved", true) ? " (not confirmed: BIC)" : " (not confirmed: the geometric mean of the errors of the tests it acts on rises)") << "\n\n";
+                md << "Refit: delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>()        ? " (confirmed)"
+                       : !r.value("error_improved", true) ? " (not confirmed: the geometric mean of the errors of the tests it acts on rises)"
+                       : !(r.at("delta_bic").get<double>() < 0) ? " (not confirmed: BIC)"
+                                                                : " (not confirmed: the fitted size is not resolved)") << "\n\n";
         }
         for (const fs::path& png : {dir / "plots" / "diagnosis_residual_bending.png", dir / "plots" / "diagnosis_overlay_bending.png",
                                     dir / "plots" / "diagnosis_residual_compression.png", dir / "plots" / "diagnosis_overlay_compression.png"})

@@ -2,6 +2,7 @@
 
 #include "core/seeding.h"
 
+#include <gsl/gsl_cdf.h>
 #include <gsl/gsl_multifit_nlinear.h>
 
 #include <algorithm>
@@ -143,6 +144,9 @@ void validate(const DiagnoseOptions& o) {
     if (!(o.theta_step > 0 && o.theta_step < 1)) bad("theta_step", "lie in (0, 1)", fmt(o.theta_step));
     if (!(o.noise_floor > 0 && o.noise_floor < 1)) bad("noise_floor", "lie in (0, 1)", fmt(o.noise_floor));
     if (o.mc_draws < 100) bad("mc_draws", "be >= 100", std::to_string(o.mc_draws));
+    if (o.profile_points < 0 || o.profile_points > 9) bad("profile_points", "lie in [0, 9]", std::to_string(o.profile_points));
+    if (o.profile_candidates < 1) bad("profile_candidates", "be >= 1", std::to_string(o.profile_candidates));
+    if (o.profile_expand < 0 || o.profile_expand > 10) bad("profile_expand", "lie in [0, 10]", std::to_string(o.profile_expand));
     for (const std::string& c : o.candidates) {
         try {
             (void)effect_info(c);
@@ -162,6 +166,9 @@ nlohmann::json to_json(const DiagnoseOptions& o) {
             {"refit_iterations", o.refit_iterations},
             {"theta_step", o.theta_step},
             {"polish", o.polish},
+            {"profile_points", o.profile_points},
+            {"profile_candidates", o.profile_candidates},
+            {"profile_expand", o.profile_expand},
             {"noise_floor", o.noise_floor},
             {"mc_draws", o.mc_draws},
             {"mc_seed", o.mc_seed}};
@@ -186,7 +193,7 @@ double FitState::geometric_error(const std::string& acts_on) const {
     return n == 0 ? 0.0 : std::exp(s / n);
 }
 
-void confirm(DiagnosisRound& r) {
+void confirm(DiagnosisRound& r, double alpha) {
     r.delta_bic = r.after.bic - r.before.bic;
     r.delta_aic = r.after.aic - r.before.aic;
     // The geometric mean of the per-test errors must not rise: each test counts once and in relative
@@ -203,7 +210,18 @@ void confirm(DiagnosisRound& r) {
     // shows every test before and after.
     const std::string acts_on = r.chosen.empty() ? std::string() : effect_info(r.chosen).acts_on;
     r.error_improved = r.after.geometric_error(acts_on) <= r.before.geometric_error(acts_on);
-    r.confirmed = r.delta_bic < 0 && r.error_improved;
+    // The fitted size must be resolved: |gamma| / se beyond the normal quantile of alpha (one-sided when
+    // only gamma > 0 is physical), the Wald form of the score test that chose it. A refit can lower BIC
+    // by fitting the fixed seed noise of the common seeds with a size it cannot resolve (session 6: a
+    // second round added softening 0.38 +- 0.29 after compliance had brought chi2 to 19 over 31 rows).
+    r.size_resolved = true;
+    if (!r.chosen.empty() && !r.after.gamma.empty()) {
+        const double g = r.after.gamma.back(), se = r.after.gamma_se.back();
+        const bool one = effect_info(r.chosen).one_sided();
+        const double zq = gsl_cdf_ugaussian_Qinv(one ? alpha : 0.5 * alpha);
+        r.size_resolved = se > 0 ? (one ? g : std::abs(g)) > zq * se : g != 0;
+    }
+    r.confirmed = r.delta_bic < 0 && r.error_improved && r.size_resolved;
 }
 
 namespace {
@@ -470,6 +488,104 @@ struct Context {
     }
 };
 
+/// Effect sizes of the profile: gamma_linear times 2^(k - (P - 1)/2), k = 0..P-1 (0.5, 1, 2 for P = 3),
+/// inside the effect's bounds; a one-sided effect starts from at least half its screening step.
+std::vector<double> profile_grid(const CandidateScore& c, int points) {
+    const EffectInfo& e = effect_info(c.effect);
+    double g1 = c.gamma_linear;
+    if (e.one_sided() && g1 < 0.5 * e.step) g1 = 0.5 * e.step;
+    if (!e.one_sided() && std::abs(g1) < 0.5 * e.step) g1 = std::copysign(0.5 * e.step, g1 != 0 ? g1 : c.z);
+    std::vector<double> g;
+    for (int k = 0; k < points; ++k) {
+        const double v = std::clamp(g1 * std::exp2(k - 0.5 * (points - 1)), e.lower, e.upper);
+        if (std::find(g.begin(), g.end(), v) == g.end()) g.push_back(v);
+    }
+    return g;
+}
+
+/// The profile of the significant candidates (see CandidateScore): each is run with the effect itself
+/// at the sizes of profile_grid(), and the whitened residual left after projecting out the fitted
+/// directions X is compared with the one at gamma = 0. While a candidate's best size is its outermost
+/// one, the size is doubled (up to profile_expand times, inside its bounds): a saturating effect's
+/// one-step estimate can be several times too small (softening 10 estimated at 1.6). The score test is
+/// first order at gamma = 0: a large effect whose curve is not its linearisation (a seating toe of 0.6 mm
+/// against a compliance whose first-order signature is alike) can score below an effect that fits it
+/// worse. The significant candidates are re-ranked by what the effect itself removes (profile_gain);
+/// whether anything is significant is still the score test's decision (the false-alarm rate is
+/// unchanged), and the rest keep their order by p behind them.
+void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint& base, const Eigen::MatrixXd& Jall,
+             const Eigen::VectorXd& m0) {
+    const DiagnoseOptions& opt = ctx.opt;
+    std::vector<std::size_t> chosen;
+    for (std::size_t i = 0; i < cands.size() && static_cast<int>(chosen.size()) < opt.profile_candidates; ++i)
+        if (cands[i].p_adjusted < opt.alpha) chosen.push_back(i);
+    // projector onto the complement of the fitted directions in the whitened space
+    Eigen::MatrixXd X(Jall.rows(), Jall.cols());
+    for (Eigen::Index j = 0; j < Jall.cols(); ++j) X.col(j) = ctx.whiten(Jall.col(j));
+    const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(X);
+    auto left = [&](const Eigen::VectorXd& mean) {
+        const Eigen::VectorXd z = ctx.whiten(ctx.ym - mean);
+        return (z - X * qr.solve(z)).squaredNorm();
+    };
+    const double chi0 = left(m0);
+    std::vector<std::vector<double>> sizes(chosen.size());  // per chosen candidate: the sizes run so far
+    auto evaluate = [&](const std::vector<std::pair<std::size_t, double>>& which) {  // (index into chosen, gamma)
+        std::vector<ModelPoint> pts;
+        for (const auto& [c, g] : which) {
+            ModelPoint p = base;
+            p.effects.emplace_back(cands[chosen[c]].effect, g);
+            pts.push_back(p);
+        }
+        const std::vector<Eigen::MatrixXd> Y = ctx.run(pts);
+        for (std::size_t k = 0; k < which.size(); ++k) {
+            CandidateScore& c = cands[chosen[which[k].first]];
+            sizes[which[k].first].push_back(which[k].second);
+            const double gain = chi0 - left(Y[k].rowwise().mean());
+            if (!c.profiled || gain > c.profile_gain) {
+                c.profiled = true;
+                c.profile_gain = gain;
+                c.profile_gamma = which[k].second;
+            }
+        }
+    };
+    std::vector<std::pair<std::size_t, double>> batch;
+    for (std::size_t c = 0; c < chosen.size(); ++c)
+        for (double g : profile_grid(cands[chosen[c]], opt.profile_points)) batch.emplace_back(c, g);
+    ctx.say("  profile of " + std::to_string(chosen.size()) + " significant candidates (" + std::to_string(batch.size()) +
+            " model points)");
+    try {
+        evaluate(batch);
+        for (int it = 0; it < opt.profile_expand; ++it) {
+            batch.clear();
+            for (std::size_t c = 0; c < chosen.size(); ++c) {
+                const CandidateScore& cs = cands[chosen[c]];
+                const EffectInfo& e = effect_info(cs.effect);
+                double outer = 0;
+                for (double g : sizes[c]) outer = std::abs(g) > std::abs(outer) ? g : outer;
+                if (cs.profile_gamma != outer) continue;  // the best lies inside the sizes run
+                const double next = std::clamp(2.0 * outer, e.lower, e.upper);
+                if (next != outer) batch.emplace_back(c, next);
+            }
+            if (batch.empty()) break;
+            evaluate(batch);
+        }
+    } catch (const std::runtime_error& e) {
+        ctx.say(std::string("  profile stopped (a point failed): ") + e.what());
+        for (std::size_t i : chosen)
+            if (!cands[i].profiled) cands[i].profile_gain = -INFINITY, cands[i].profiled = true;
+    }
+    for (std::size_t i : chosen)
+        ctx.say("    " + cands[i].effect + ": best of the profile at gamma " + fmt(cands[i].profile_gamma) + " " +
+                effect_info(cands[i].effect).unit + ", projected chi2 lower by " + fmt(cands[i].profile_gain));
+    // re-rank: the profiled (significant) ones by gain, then the rest in their order by p
+    std::stable_sort(cands.begin(), cands.end(), [](const CandidateScore& a, const CandidateScore& b) {
+        if (a.profiled != b.profiled) return a.profiled;
+        if (a.profiled) return a.profile_gain > b.profile_gain;
+        return false;
+    });
+    for (std::size_t i = 0; i < cands.size(); ++i) cands[i].rank = static_cast<int>(i) + 1;
+}
+
 ModelPoint point_of(const FitState& s) {
     ModelPoint p;
     p.theta = s.theta;
@@ -515,7 +631,8 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
 
     // 2. the base model at its best (chi2) strengths
     ctx.say("base model: " + std::string(opt.polish ? "refitting the strengths on chi2" : "at the given strengths"));
-    FitState current = opt.polish ? ctx.refit(ModelPoint{theta0, {}}) : ctx.state(ModelPoint{theta0, {}}, {});
+    d.calibrated = ctx.state(ModelPoint{theta0, {}}, {});
+    FitState current = opt.polish ? ctx.refit(ModelPoint{theta0, {}}) : d.calibrated;
     d.initial = current;
     ctx.say("  chi2 " + fmt(current.chi2) + " over " + std::to_string(current.n) + " rows, error (geometric mean over tests) " +
             fmt(current.geometric_error()));
@@ -566,6 +683,8 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         for (const CandidateScore& c : R.candidates)
             ctx.say("  " + std::to_string(c.rank) + ". " + c.effect + "  t " + fmt(c.t, 3) + "  p " + fmt(c.p, 3) +
                     "  p_adj " + fmt(c.p_adjusted, 3) + "  unabsorbed " + fmt(c.unabsorbed, 2));
+        if (R.candidates.front().p_adjusted < opt.alpha && opt.profile_points > 0)
+            profile(ctx, R.candidates, base, Jall, m0);
         const CandidateScore& top = R.candidates.front();
         if (!(top.p_adjusted < opt.alpha)) {
             ctx.say("  nothing significant at alpha " + fmt(opt.alpha));
@@ -574,18 +693,21 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         }
         R.chosen = top.effect;
         const EffectInfo& info = effect_info(top.effect);
-        double g0 = std::clamp(top.gamma_linear, info.lower, info.upper);
+        double g0 = top.profiled ? top.profile_gamma : std::clamp(top.gamma_linear, info.lower, info.upper);
         if (info.one_sided() && g0 < 0.5 * info.step) g0 = 0.5 * info.step;
         ModelPoint start = base;
         start.effects.emplace_back(top.effect, g0);
         ctx.say("  refitting with " + top.effect + " from gamma " + fmt(g0) + " " + info.unit);
         R.after = ctx.refit(start);
-        confirm(R);
+        confirm(R, opt.alpha);
         ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
                 info.unit + ", chi2 " + fmt(R.before.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
                 ", error (geometric mean over " + info.acts_on + ") " + fmt(R.before.geometric_error(info.acts_on)) +
                 " -> " + fmt(R.after.geometric_error(info.acts_on)) +
-                (R.confirmed ? " (confirmed)" : R.error_improved ? " (not confirmed: BIC)" : " (not confirmed: the error rises)"));
+                (R.confirmed              ? " (confirmed)"
+                 : !R.error_improved      ? " (not confirmed: the error rises)"
+                 : !(R.delta_bic < 0)     ? " (not confirmed: BIC)"
+                                          : " (not confirmed: the size is not resolved)"));
         const bool confirmed = R.confirmed;
         if (confirmed) {
             current = R.after;

@@ -115,6 +115,9 @@ struct DiagnoseOptions {
     int refit_iterations = 6;                   ///< trust-region iterations per refit
     double theta_step = 0.1;                    ///< forward-difference step of theta (log) [-]; 0.05 stalled the refit (rough seed mean)
     bool polish = true;                         ///< refit theta on chi2 before the first screening
+    int profile_points = 3;                     ///< sizes per significant candidate in the profile (0 = rank by the score alone)
+    int profile_candidates = 3;                 ///< significant candidates profiled per round (best p first)
+    int profile_expand = 3;                     ///< doublings of a candidate's size while its best is the outermost
     double noise_floor = 1e-3;                  ///< sd floor, fraction of the test's largest |y_m|
     int mc_draws = 20000;                       ///< draws of the family-wise adjustment
     std::uint64_t mc_seed = 1;                  ///< its generator seed (round r uses derive_seed(mc_seed, r))
@@ -159,19 +162,27 @@ struct CandidateScore {
     int rank = 0;
     double unabsorbed = 0;    ///< |w~| / |w|: the part of the signature the strengths cannot absorb
     double gamma_linear = 0;  ///< one-step estimate of gamma [effect unit]
+    // The profile (significant candidates only, DiagnoseOptions::profile_points > 0): the model run with
+    // the effect itself at a few sizes around gamma_linear (doubled while the outermost is best), the fitted
+    // directions projected out linearly.
+    bool profiled = false;
+    double profile_gamma = 0;  ///< the size run with the smallest projected chi2 [effect unit]
+    double profile_gain = 0;   ///< projected chi2 at gamma = 0 minus at profile_gamma: what the effect removes
     std::vector<double> sensitivity;  ///< d ybar / d gamma per row
 };
 
-/// The confirmation rule: BIC falls and the per-test error does not rise (sets the round's flags).
+/// The confirmation rule: BIC falls, the per-test error does not rise and the fitted size is resolved
+/// (|gamma| > z_alpha se, one-sided where only gamma > 0 is physical); sets the round's flags.
 struct DiagnosisRound;
-void confirm(DiagnosisRound& r);
+void confirm(DiagnosisRound& r, double alpha = 0.05);
 
 struct DiagnosisRound {
     FitState before;
     std::vector<CandidateScore> candidates;  ///< in rank order
     std::string chosen;                      ///< "" = nothing significant
-    bool confirmed = false;    ///< delta_bic < 0 and error_improved
+    bool confirmed = false;    ///< delta_bic < 0, error_improved and size_resolved
     bool error_improved = false;  ///< geometric_error over the chosen effect's tests does not rise
+    bool size_resolved = false;   ///< |gamma| / gamma_se beyond the normal quantile of alpha
     double delta_bic = 0, delta_aic = 0;
     FitState after;
 };
@@ -182,7 +193,8 @@ struct Diagnosis {
     Eigen::MatrixXd sigma;     ///< noise covariance Sigma
     double shrinkage = 0;      ///< Schaefer-Strimmer intensity of C
     std::vector<std::uint64_t> noise_seeds;
-    FitState initial;          ///< at theta0 (after the polish if requested)
+    FitState calibrated;       ///< at theta0: the calibrated model, as given
+    FitState initial;          ///< the base model: at theta0, or after the polish if requested
     std::vector<DiagnosisRound> rounds;
     FitState final;
     std::vector<std::string> found;  ///< confirmed effects in order

@@ -49,6 +49,11 @@ nlohmann::json to_json(const Diagnosis& d) {
                              {"unabsorbed", c.unabsorbed}, {"gamma_linear", c.gamma_linear}, {"step", c.step},
                              {"unit", effect_info(c.effect).unit}, {"one_sided", effect_info(c.effect).one_sided()},
                              {"sensitivity", c.sensitivity}});
+        for (std::size_t i = 0; i < r.candidates.size(); ++i)
+            if (r.candidates[i].profiled) {
+                cands[i]["profile_gamma"] = r.candidates[i].profile_gamma;
+                cands[i]["profile_gain"] = r.candidates[i].profile_gain;
+            }
         nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen}};
         if (!r.chosen.empty()) {
             jr["after"] = state_json(r.after, names);
@@ -56,6 +61,7 @@ nlohmann::json to_json(const Diagnosis& d) {
             jr["delta_aic"] = r.delta_aic;
             jr["confirmed"] = r.confirmed;
             jr["error_improved"] = r.error_improved;
+            jr["size_resolved"] = r.size_resolved;
         }
         rounds.push_back(jr);
     }
@@ -73,6 +79,7 @@ nlohmann::json to_json(const Diagnosis& d) {
             {"noise", {{"seeds", d.noise_seeds}, {"shrinkage", d.shrinkage},
                        {"model", "Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)"}}},
             {"rows", rows},
+            {"calibrated", state_json(d.calibrated, names)},
             {"initial", state_json(d.initial, names)},
             {"rounds", rounds},
             {"final", state_json(d.final, names)},

@@ -16,7 +16,7 @@ stalk="${2:-build/apps/stalk}"
 cfg="$here/diagnose_study.json"
 mkdir -p "$out"
 declare -A size=(
-  [compliance]=5e-6 [seating]=6e-4 [bond_damping]=0.3 [softening]=3 [pith]=0.06 [tool_friction]=0.4 [gravity]=1
+  [compliance]=5e-6 [seating]=6e-4 [bond_damping]=1.0 [softening]=10 [pith]=0.06 [tool_friction]=0.7 [gravity]=1
 )
 summary="$out/summary.md"
 {

@@ -143,6 +143,9 @@ StudyConfig all_changed() {
     g.refit_iterations = 3;
     g.theta_step = 0.08;
     g.polish = false;
+    g.profile_points = 5;
+    g.profile_candidates = 2;
+    g.profile_expand = 1;
     g.noise_floor = 0.01;
     g.mc_draws = 500;
     g.mc_seed = 3;

@@ -46,6 +46,13 @@ double signature(const std::string& name, int k) {
 }
 
 /// Model output at row k for parameters theta, effects, and specimen `seed`.
+/// With nonlinear_seating, seating's contribution is u sig + kSeatQuad u^2 (compliance signature), u = gamma /
+/// step: its first-order signature at gamma = 0 is the linear one, its curve at a large size is mostly the
+/// compliance shape (a stand-in for the laboratory's seating toe, whose linearisation misleads; kSeatQuad
+/// is large enough that the score alone ranks compliance first, which the test asserts).
+bool nonlinear_seating = false;
+constexpr double kSeatQuad = 16.0;
+
 double output(const std::vector<double>& theta, const std::vector<std::pair<std::string, double>>& effects,
               std::uint64_t seed, int k) {
     double y;
@@ -58,7 +65,11 @@ double output(const std::vector<double>& theta, const std::vector<std::pair<std:
         y += kSeedSd * (unit_normal(derive_seed(seed, 1)) * std::sin(M_PI * x) + unit_normal(derive_seed(seed, 2)) * x) +
              0.1 * unit_normal(derive_seed(seed, 10 + k));
     }
-    for (const auto& [name, g] : effects) y += g / effect_info(name).step * signature(name, k);
+    for (const auto& [name, g] : effects) {
+        const double u = g / effect_info(name).step;
+        y += u * signature(name, k);
+        if (nonlinear_seating && name == "seating") y += kSeatQuad * u * u * signature("compliance", k);
+    }
     return y;
 }
 
@@ -226,6 +237,44 @@ TEST_CASE("a hidden effect is ranked first, its size recovered, the error at lea
     }
 }
 
+TEST_CASE("a large effect whose linearisation looks like another is ranked first by its profile", "[diagnose]") {
+    // Seating hidden at 4 screening steps with a curve that is mostly the compliance shape (16 x kSeatQuad =
+    // 256 compliance steps) plus its own first-order signature (4 steps): at gamma = 0 the score ranks
+    // compliance first (t 292 against 275; with kSeatQuad 1 or 3 seating is first anyway). The profile runs
+    // the significant effects themselves at 0.5, 1 and 2 times their one-step estimates and ranks them by
+    // the chi2 each removes (seating 24 500, compliance 8 400), so seating comes first, and the refit
+    // recovers its size.
+    nonlinear_seating = true;
+    const DiagnosisModel model = synthetic_model();
+    const double size = 4 * effect_info("seating").step;
+    const OutputRows data = synthetic_data({{"seating", size}}, 5);
+    DiagnoseOptions o = fast_options();
+    o.max_effects = 1;
+    o.profile_points = 0;  // the premise: by the score alone the wrong effect comes first
+    const Diagnosis by_score = diagnose(model, data, kStart, o);
+    REQUIRE(!by_score.rounds.empty());
+    INFO("by the score: first " << by_score.rounds[0].candidates[0].effect << " t " << by_score.rounds[0].candidates[0].t
+                                << ", second " << by_score.rounds[0].candidates[1].effect << " t " << by_score.rounds[0].candidates[1].t);
+    CHECK(by_score.rounds[0].candidates.front().effect == "compliance");
+    CHECK(!by_score.rounds[0].candidates.front().profiled);
+    o.profile_points = 3;
+    const Diagnosis d = diagnose(model, data, kStart, o);
+    nonlinear_seating = false;
+    REQUIRE(!d.rounds.empty());
+    const std::vector<CandidateScore>& c = d.rounds[0].candidates;
+    INFO("first " << c[0].effect << " (gain " << c[0].profile_gain << "), second " << c[1].effect << " (gain "
+                  << c[1].profile_gain << ")");
+    CHECK(c[0].effect == "seating");
+    CHECK(c[0].profiled);
+    CHECK(c[0].profile_gain > c[1].profile_gain);
+    CHECK(c[0].rank == 1);
+    REQUIRE(d.found.size() == 1);
+    CHECK(d.found[0] == "seating");
+    // the refit starts at the profile's best size and is nonlinear: the size within 4 se (+5 %)
+    CHECK(std::abs(d.final.gamma[0] - size) < 4 * d.final.gamma_se[0] + 0.05 * size);
+    CHECK(d.final.errors[0].error <= 0.5 * d.initial.errors[0].error);
+}
+
 TEST_CASE("two hidden effects are both found", "[diagnose]") {
     const DiagnosisModel model = synthetic_model();
     const OutputRows data = synthetic_data({{"softening", 6.0}, {"seating", 2e-3}}, 8);
@@ -297,6 +346,33 @@ TEST_CASE("an effect is confirmed only when BIC falls and the per-test error doe
     CHECK(r.error_improved);
     CHECK(r.confirmed);
     CHECK(r.after.geometric_error(effect_info("compliance").acts_on) == Approx(std::sqrt(0.15 * 0.2)).epsilon(1e-14));
+    // the fitted size must be resolved: one-sided (compliance) |gamma| > 1.645 se at alpha 0.05
+    r.after.effects = {"compliance"};
+    r.after.gamma = {3.0};
+    r.after.gamma_se = {1.9};  // 1.58 se
+    confirm(r, 0.05);
+    CHECK(r.error_improved);
+    CHECK(r.delta_bic < 0);
+    CHECK_FALSE(r.size_resolved);
+    CHECK_FALSE(r.confirmed);
+    r.after.gamma_se = {1.8};  // 1.67 se
+    confirm(r, 0.05);
+    CHECK(r.size_resolved);
+    CHECK(r.confirmed);
+    // two-sided (tool friction may be negative): |gamma| > 1.96 se
+    r.chosen = "tool_friction";
+    r.after.effects = {"tool_friction"};
+    r.after.gamma = {-0.19};
+    r.after.gamma_se = {0.1};
+    confirm(r, 0.05);
+    CHECK_FALSE(r.size_resolved);
+    r.after.gamma = {-0.2};
+    confirm(r, 0.05);
+    CHECK(r.size_resolved);
+    r.chosen = "compliance";
+    r.after.effects.clear();
+    r.after.gamma.clear();
+    r.after.gamma_se.clear();
     // an error below its own standard error counts as its standard error
     r.before.errors[2].error_se = 5.0;
     CHECK(r.before.geometric_error() == Approx(std::cbrt(0.3 * 0.4 * 5.0)).epsilon(1e-14));

@@ -187,14 +187,7 @@ Rig make_bending_rig(const SpecimenSpec& spec, const MaterialSpec& mat, const Be
     Rig r;
     r.sim = detail::make_specimen_simulation(spec, mat, seed, opt, r.info);
     r.sim.options.time_step_fraction = p.time_step_fraction;  // as run_bending
-    const double zb = detail::bottom_surface(r.sim.state), zt = detail::top_surface(r.sim.state);
-    const double half = spec.diameter;
-    r.sim.tools.push_back(make_cylinder("support_left", Vec3(-0.5 * p.span, 0, zb - p.support_radius), Vec3::UnitY(),
-                                        p.support_radius, half, mat.tool));
-    r.sim.tools.push_back(make_cylinder("support_right", Vec3(0.5 * p.span, 0, zb - p.support_radius), Vec3::UnitY(),
-                                        p.support_radius, half, mat.tool));
-    r.sim.tools.push_back(
-        make_cylinder("anvil", Vec3(0, 0, zt + p.anvil_radius), Vec3::UnitY(), p.anvil_radius, half, mat.tool));
+    detail::add_bending_tools(r.sim, spec, mat, p);  // supports touching the specimen, anvil on top (tools 0, 1, 2)
     r.press = 2;
     return r;
 }
