@@ -47,7 +47,7 @@ MeasuredSet data_with(const std::vector<std::pair<std::string, double>>& effects
     return make_synthetic_set(diag_lab(), s);
 }
 
-Diagnosis run(const MeasuredSet& meas) {
+Diagnosis run(const MeasuredSet& meas, int refit_iterations = 4) {
     LabSetup lab = diag_lab();
     align_protocols(lab, meas);
     const OutputRows rows = output_rows(meas);
@@ -55,7 +55,7 @@ Diagnosis run(const MeasuredSet& meas) {
     DiagnoseOptions o;
     o.seeds = {1, 2, 3};
     o.noise_members = 8;
-    o.refit_iterations = 4;
+    o.refit_iterations = refit_iterations;
     o.mc_draws = 4000;
     o.max_effects = 2;
     return diagnose(model, rows, {std::log(66e6), std::log(35e6), std::log(22e6)}, o);
@@ -79,6 +79,24 @@ TEST_CASE("hidden machine compliance is found, sized and removes at least half t
     CHECK(d.found.front() == "compliance");
     const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
     INFO("compliance " << g << " +- " << se << " (truth " << truth << ")");
+    CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
+    CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
+}
+
+TEST_CASE("a hidden seating offset is ranked first by its profile, found, sized and halves the error", "[diagnose][lab]") {
+    // 0.6 mm of 3 mm travel: a large toe, whose first-order signature scores below compliance's (t 10.8
+    // against 9.5 in the example study); the profile runs both and ranks seating first. Six refit
+    // iterations: with four the refit stopped at chi2 250 over 31 rows and the curves did not halve.
+    const double truth = 6e-4;  // m
+    const Diagnosis d = run(data_with({{"seating", truth}}, 14), 6);
+    INFO(d.conclusion);
+    REQUIRE(!d.rounds.empty());
+    CHECK(d.rounds[0].candidates.front().effect == "seating");
+    CHECK(d.rounds[0].candidates.front().profiled);
+    REQUIRE(!d.found.empty());
+    CHECK(d.found.front() == "seating");
+    const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
+    INFO("seating " << g << " +- " << se << " m (truth " << truth << ")");
     CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
