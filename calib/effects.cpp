@@ -33,7 +33,7 @@ const std::vector<EffectInfo>& effect_library() {
          "bending, compression, cutting",
          "measured force above the model after the peak (gentler decline, fewer drops), larger cutting work; "
          "elastic range unchanged",
-         0.5, 0.0, 10.0},
+         2.0, 0.0, 10.0},
         {"pith", "-",
          "a soft bonded pith core fills the rind tube (modulus ratio pith/rind, literature about 1/17)",
          "bending, compression, cutting",

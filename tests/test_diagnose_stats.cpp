@@ -33,12 +33,13 @@ double xk(int k) { return (k + 1.0) / kPoints; }
 
 /// Signature of effect `name` per screening step (force units) at row k (k = kPoints: the scalar).
 double signature(const std::string& name, int k) {
-    if (k == kPoints) return name == "softening" ? 1.0 : (name == "tool_friction" ? -0.5 : 0.0);
+    // softening's screening step is 2 (0.5 before session 6): its signatures are per 2 units, as 4 x 0.5
+    if (k == kPoints) return name == "softening" ? 4.0 : (name == "tool_friction" ? -0.5 : 0.0);
     const double x = xk(k);
     if (name == "compliance") return -2.0 * x * x * x;
     if (name == "seating") return -1.5 * std::sin(3 * M_PI * x);
     if (name == "bond_damping") return 2.0 * std::exp(-8 * x);
-    if (name == "softening") return x > 0.5 ? 4.0 * (x - 0.5) : 0.0;
+    if (name == "softening") return x > 0.5 ? 16.0 * (x - 0.5) : 0.0;
     if (name == "pith") return 1.0 * x;  // = a change of the first parameter: fully absorbable
     if (name == "tool_friction") return 1.5 * std::cos(2 * M_PI * x);
     if (name == "gravity") return 0.05;
