@@ -101,6 +101,23 @@ TEST_CASE("a hidden seating offset is ranked first by its profile, found, sized 
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
 
+TEST_CASE("hidden bond softening is found, sized and halves the error", "[diagnose][lab]") {
+    // softening 10: each bond softens over 10 x its peak strain instead of breaking at once; it lives
+    // after the peak and in the cutting work, so its first-order signature at the old screening step
+    // (0.5) was lost in the breakage noise (t 0.57 in the example study); at the step of 2 it is found
+    const double truth = 10.0;
+    const Diagnosis d = run(data_with({{"softening", truth}}, 15), 6);
+    INFO(d.conclusion);
+    REQUIRE(!d.rounds.empty());
+    CHECK(d.rounds[0].candidates.front().effect == "softening");
+    REQUIRE(!d.found.empty());
+    CHECK(d.found.front() == "softening");
+    const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
+    INFO("softening " << g << " +- " << se << " (truth " << truth << ")");
+    CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
+    CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
+}
+
 TEST_CASE("two hidden effects (compliance and pith core) are both found", "[diagnose][lab]") {
     const Diagnosis d = run(data_with({{"compliance", 5e-6}, {"pith", 0.06}}, 12));
     INFO(d.conclusion);
