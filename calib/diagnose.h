@@ -116,8 +116,8 @@ struct DiagnoseOptions {
     double theta_step = 0.1;                    ///< forward-difference step of theta (log) [-]; 0.05 stalled the refit (rough seed mean)
     bool polish = true;                         ///< refit theta on chi2 before the first screening
     int profile_points = 3;                     ///< sizes per significant candidate in the profile (0 = rank by the score alone)
-    int profile_candidates = 3;                 ///< significant candidates profiled per round (best p first)
-    int profile_expand = 3;                     ///< doublings of a candidate's size while its best is the outermost
+    int profile_candidates = 2;                 ///< significant candidates profiled per round (best p first)
+    int profile_expand = 2;                     ///< doublings of a candidate's size while its best is the outermost
     double noise_floor = 1e-3;                  ///< sd floor, fraction of the test's largest |y_m|
     int mc_draws = 20000;                       ///< draws of the family-wise adjustment
     std::uint64_t mc_seed = 1;                  ///< its generator seed (round r uses derive_seed(mc_seed, r))
