@@ -144,8 +144,8 @@ StudyConfig all_changed() {
     g.theta_step = 0.08;
     g.polish = false;
     g.profile_points = 5;
-    g.profile_candidates = 2;
-    g.profile_expand = 1;
+    g.profile_candidates = 3;
+    g.profile_expand = 1;  // default 2
     g.noise_floor = 0.01;
     g.mc_draws = 500;
     g.mc_seed = 3;
