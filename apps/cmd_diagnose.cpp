@@ -112,6 +112,10 @@ void print_summary(const Diagnosis& d) {
                     b.error_se, a.error, a.error_se);
     }
     if (d.options.polish) std::printf("(error before: the base model, the strengths refitted on chi2 (/diagnosis/polish))\n");
+    for (std::size_t k = 0; k < d.rounds.size(); ++k)
+        for (const auto& [name, corr] : d.rounds[k].chosen_look_alikes)
+            std::printf("round %zu: these data cannot tell %s from %s (signature correlation %.3f)\n", k + 1,
+                        d.rounds[k].chosen.c_str(), name.c_str(), corr);
     std::printf("%s (%d model points, %.0f s)\n", d.conclusion.c_str(), d.evaluations, d.wall_seconds);
 }
 

@@ -279,6 +279,12 @@ int cmd_report(const ReportArgs& a) {
                 md << " |\n";
             }
             md << "\n";
+            if (r.contains("look_alikes") && !r.at("look_alikes").empty()) {
+                md << "These data cannot tell " << r.at("chosen").get<std::string>() << " from";
+                for (const json& a : r.at("look_alikes"))
+                    md << " " << a.at("effect").get<std::string>() << " (signature correlation " << a.at("correlation").get<double>() << ")";
+                md << ": an effect of this group is present; which one rests on the model's form.\n\n";
+            }
             if (r.contains("delta_bic"))
                 md << "Refit: delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>()        ? " (confirmed)"
                        : !r.value("error_improved", true) ? " (not confirmed: the geometric mean of the errors of the tests it acts on rises)"

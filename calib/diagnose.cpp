@@ -692,6 +692,10 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
             break;
         }
         R.chosen = top.effect;
+        R.chosen_look_alikes = look_alikes(R.candidates, top.effect);
+        for (const auto& [name, corr] : R.chosen_look_alikes)
+            ctx.say("  note: these data cannot tell " + top.effect + " from " + name + " (signature correlation " + fmt(corr, 3) +
+                    "): an effect of this group is present, which one rests on the model's form");
         const EffectInfo& info = effect_info(top.effect);
         double g0 = top.profiled ? top.profile_gamma : std::clamp(top.gamma_linear, info.lower, info.upper);
         if (info.one_sided() && g0 < 0.5 * info.step) g0 = 0.5 * info.step;
@@ -723,9 +727,16 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         d.conclusion = "no effect found";
     } else {
         d.conclusion = "found:";
-        for (std::size_t j = 0; j < d.final.effects.size(); ++j)
+        for (std::size_t j = 0; j < d.final.effects.size(); ++j) {
             d.conclusion += (j ? ", " : " ") + d.final.effects[j] + " = " + fmt(d.final.gamma[j]) + " +- " +
                             fmt(d.final.gamma_se[j]) + " " + effect_info(d.final.effects[j]).unit;
+            for (const DiagnosisRound& r : d.rounds)
+                if (r.confirmed && r.chosen == d.final.effects[j] && !r.chosen_look_alikes.empty()) {
+                    d.conclusion += " (not told apart from";
+                    for (const auto& la : r.chosen_look_alikes) d.conclusion += " " + la.first;
+                    d.conclusion += ")";
+                }
+        }
     }
     d.evaluations = ctx.evaluations;
     d.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

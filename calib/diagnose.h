@@ -169,7 +169,18 @@ struct CandidateScore {
     double profile_gamma = 0;  ///< the size run with the smallest projected chi2 [effect unit]
     double profile_gain = 0;   ///< projected chi2 at gamma = 0 minus at profile_gamma: what the effect removes
     std::vector<double> sensitivity;  ///< d ybar / d gamma per row
+    /// Correlation of this candidate's projected whitened signature w~ with every other candidate's of the
+    /// round, w~_i.w~_j / (|w~_i||w~_j|) (0 for an absorbed one): near +-1 the data cannot tell the two
+    /// effects apart (their scores are then near-duplicates, which the family-wise adjustment accounts for).
+    std::vector<std::pair<std::string, double>> correlation;
 };
+
+/// |correlation| at or above which two candidates are reported as look-alikes: the data cannot tell them
+/// apart (at 0.9 the part of one signature the other does not explain is sqrt(1 - 0.81) = 44 % of it).
+inline constexpr double kLookAlikeCorrelation = 0.9;
+/// The candidates of `c` whose signature correlation with `effect` is at least kLookAlikeCorrelation in
+/// magnitude, most correlated first.
+std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect);
 
 /// The confirmation rule: BIC falls, the per-test error does not rise and the fitted size is resolved
 /// (|gamma| > z_alpha se, one-sided where only gamma > 0 is physical); sets the round's flags.
@@ -180,6 +191,9 @@ struct DiagnosisRound {
     FitState before;
     std::vector<CandidateScore> candidates;  ///< in rank order
     std::string chosen;                      ///< "" = nothing significant
+    /// Candidates the data cannot tell apart from the chosen one (look_alikes): the round found an effect
+    /// of this group, and which member it is rests on the model's form, not on these data.
+    std::vector<std::pair<std::string, double>> chosen_look_alikes;
     bool confirmed = false;    ///< delta_bic < 0, error_improved and size_resolved
     bool error_improved = false;  ///< geometric_error over the chosen effect's tests does not rise
     bool size_resolved = false;   ///< |gamma| / gamma_se beyond the normal quantile of alpha

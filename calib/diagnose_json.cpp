@@ -49,6 +49,11 @@ nlohmann::json to_json(const Diagnosis& d) {
                              {"unabsorbed", c.unabsorbed}, {"gamma_linear", c.gamma_linear}, {"step", c.step},
                              {"unit", effect_info(c.effect).unit}, {"one_sided", effect_info(c.effect).one_sided()},
                              {"sensitivity", c.sensitivity}});
+        for (std::size_t i = 0; i < r.candidates.size(); ++i) {
+            nlohmann::json corr = nlohmann::json::object();
+            for (const auto& [name, v] : r.candidates[i].correlation) corr[name] = v;
+            cands[i]["correlation"] = corr;
+        }
         for (std::size_t i = 0; i < r.candidates.size(); ++i)
             if (r.candidates[i].profiled) {
                 cands[i]["profile_gamma"] = r.candidates[i].profile_gamma;
@@ -56,6 +61,9 @@ nlohmann::json to_json(const Diagnosis& d) {
             }
         nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen}};
         if (!r.chosen.empty()) {
+            nlohmann::json la = nlohmann::json::array();
+            for (const auto& [name, v] : r.chosen_look_alikes) la.push_back({{"effect", name}, {"correlation", v}});
+            jr["look_alikes"] = la;
             jr["after"] = state_json(r.after, names);
             jr["delta_bic"] = r.delta_bic;
             jr["delta_aic"] = r.delta_aic;

@@ -153,6 +153,9 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
     for (Eigen::Index j = 0; j < m; ++j)
         if (out[j].lm > 0 || out[j].z != 0) Wn.col(j) = Wt.col(j).normalized();
     const Eigen::MatrixXd Rz = Wn.transpose() * Wn;
+    for (Eigen::Index i = 0; i < m; ++i)
+        for (Eigen::Index j = 0; j < m; ++j)
+            if (i != j) out[static_cast<std::size_t>(i)].correlation.emplace_back(effects[j].name, Rz(i, j));
     const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Rz);
     const Eigen::MatrixXd A = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
     gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
@@ -192,6 +195,16 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
         ranked.back().rank = static_cast<int>(i) + 1;
     }
     return ranked;
+}
+
+std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect) {
+    std::vector<std::pair<std::string, double>> out;
+    for (const CandidateScore& s : c)
+        if (s.effect == effect)
+            for (const auto& [name, r] : s.correlation)
+                if (std::abs(r) >= kLookAlikeCorrelation) out.emplace_back(name, r);
+    std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return std::abs(a.second) > std::abs(b.second); });
+    return out;
 }
 
 }  // namespace stalk

@@ -22,8 +22,8 @@ summary="$out/summary.md"
 {
   echo "# diagnose study ($(date -u +%Y-%m-%d), $("$stalk" --version 2>/dev/null || echo stalk))"
   echo
-  echo "| case | hidden | found | error before (worst curve) | error after | seconds |"
-  echo "|---|---|---|---|---|---|"
+  echo "| case | hidden | ranked first (round 1) | found | error before (worst curve) | error after | seconds |"
+  echo "|---|---|---|---|---|---|---|"
 } > "$summary"
 run_case() {  # name, effect args...
   local name="$1"; shift
@@ -40,7 +40,9 @@ import json, sys
 d = json.load(open(sys.argv[1] + "/diagnosis/diagnosis.json"))
 def worst(s):
     return max(v["error"] for k, v in s["errors"].items() if k != "cutting")
-print(f"| {sys.argv[2]} | {sys.argv[4] or 'none'} | {d['conclusion']} | {worst(d['initial']):.4f} | {worst(d['final']):.4f} | {sys.argv[3]} |")
+c = d["rounds"][0]["candidates"][0] if d["rounds"] else None
+first = "-" if c is None else f"{c['effect']} (t {c['score_t']:.2f}, p_adj {c['p_adjusted']:.3g})"
+print(f"| {sys.argv[2]} | {sys.argv[4] or 'none'} | {first} | {d['conclusion']} | {worst(d['initial']):.4f} | {worst(d['final']):.4f} | {sys.argv[3]} |")
 PY
 }
 cases="${CASES:-compliance seating bond_damping softening pith tool_friction gravity two_effects null_21 null_22 null_23 null_24 null_25}"

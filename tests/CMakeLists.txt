@@ -21,9 +21,22 @@ foreach(src ${TEST_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE stalk_test_main stalk_config stalk_uq stalk_calib stalk_core Catch2::Catch2)
   target_compile_definitions(${name} PRIVATE STALK_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+  if(name STREQUAL "test_diagnose_lab")
+    continue()  # registered in two halves below
+  endif()
   add_test(NAME ${name} COMMAND ${name})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT})
 endforeach()
+
+# test_diagnose_lab holds six end-to-end diagnoses (about 7 min on one core in all, more than every other
+# test together): two ctest entries of three cases each (Catch test specs; a comma is OR) so that `ctest -j2` runs
+# them side by side instead of leaving one core idle behind it.
+add_test(NAME test_diagnose_lab_a COMMAND test_diagnose_lab
+  "hidden bond softening is found*,a hidden seating offset*,null data*")
+add_test(NAME test_diagnose_lab_b COMMAND test_diagnose_lab
+  "hidden machine compliance*,two hidden effects*,the diagnosis is the same with 1 and 2 threads")
+set_tests_properties(test_diagnose_lab_a test_diagnose_lab_b PROPERTIES
+  ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT})
 
 # Command-line tests (shell scripts driving the stalk program)
 add_test(NAME cli_calibrate COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_calibrate.sh $<TARGET_FILE:stalk> ${PROJECT_SOURCE_DIR})

@@ -219,6 +219,49 @@ TEST_CASE("a signature the fitted parameters can absorb is never blamed", "[diag
         }
 }
 
+TEST_CASE("candidates the data cannot tell apart are reported as look-alikes", "[diagnose]") {
+    // Identity noise, one fitted direction x; signatures A = sin(3 pi x), B = A + 0.1 cos(5 pi x) (nearly
+    // A), C = cos(2 pi x) (unlike A). Reference: the correlation of the projected signatures
+    // (I - P_x) s, computed here directly; the reported one is the same number to round-off.
+    const int n = 40;
+    Eigen::MatrixXd J(n, 1), S(n, 3);
+    Eigen::VectorXd r(n);
+    for (int i = 0; i < n; ++i) {
+        const double x = (i + 0.5) / n;
+        J(i, 0) = x;
+        S(i, 0) = std::sin(3 * M_PI * x);
+        S(i, 1) = S(i, 0) + 0.1 * std::cos(5 * M_PI * x);
+        S(i, 2) = std::cos(2 * M_PI * x);
+        r(i) = 2 * S(i, 0) + 0.05 * std::sin(17.0 * i);  // deterministic small "noise"
+    }
+    const Eigen::MatrixXd P = Eigen::MatrixXd::Identity(n, n) - J * (J.transpose() * J).inverse() * J.transpose();
+    auto corr = [&](int a, int b) {
+        const Eigen::VectorXd u = P * S.col(a), v = P * S.col(b);
+        return u.dot(v) / (u.norm() * v.norm());
+    };
+    std::vector<EffectInfo> eff{effect_info("tool_friction"), effect_info("compliance"), effect_info("pith")};
+    const std::vector<CandidateScore> c =
+        score_candidates(Eigen::MatrixXd::Identity(n, n), r, J, S, eff, 1, 200);
+    REQUIRE(c.size() == 3);
+    auto reported = [&](const std::string& a, const std::string& b) {
+        for (const CandidateScore& s : c)
+            if (s.effect == a)
+                for (const auto& [name, v] : s.correlation)
+                    if (name == b) return v;
+        return std::nan("");
+    };
+    const double ab = corr(0, 1), ac = corr(0, 2);
+    REQUIRE(ab > 0.9);           // the construction: B is A plus a 10 % disturbance
+    REQUIRE(std::abs(ac) < 0.9);
+    CHECK(reported("tool_friction", "compliance") == Approx(ab).epsilon(1e-12));
+    CHECK(reported("compliance", "tool_friction") == Approx(ab).epsilon(1e-12));
+    CHECK(reported("tool_friction", "pith") == Approx(ac).margin(1e-12));
+    const auto la = look_alikes(c, "tool_friction");
+    REQUIRE(la.size() == 1);
+    CHECK(la[0].first == "compliance");
+    CHECK(look_alikes(c, "pith").empty());
+}
+
 TEST_CASE("a hidden effect is ranked first, its size recovered, the error at least halved", "[diagnose]") {
     const DiagnosisModel model = synthetic_model();
     for (const auto& [name, size] : std::vector<std::pair<std::string, double>>{
