@@ -62,6 +62,11 @@ void write_residual_csv(const fs::path& file, const Diagnosis& d, const std::str
 
 std::vector<Plot> diagnosis_plots(const Diagnosis& d, const fs::path& plots) {
     std::vector<Plot> list;
+    // The last round's refit when it was refused: shown as "tried" so the plot says what the top
+    // candidate would have done (no effect found otherwise leaves "after" equal to "before").
+    const DiagnosisRound* tried = nullptr;
+    if (!d.rounds.empty() && !d.rounds.back().chosen.empty() && !d.rounds.back().confirmed) tried = &d.rounds.back();
+    const bool changed = !d.found.empty();
     for (const std::string test : {"bending", "compression"}) {
         const std::vector<std::size_t> idx = d.rows.rows_of(test);
         if (idx.empty()) continue;
@@ -72,11 +77,14 @@ std::vector<Plot> diagnosis_plots(const Diagnosis& d, const fs::path& plots) {
             rows.push_back({d.rows.x[i] * (frac ? 100.0 : 1e3), d.rows.measured[i], d.initial.mean[i], d.final.mean[i],
                             d.initial.residual[i], d.final.residual[i], -2 * s, 2 * s,
                             d.initial.mean[i] - 1.96 * d.initial.mean_se[i], d.initial.mean[i] + 1.96 * d.initial.mean_se[i],
-                            d.final.mean[i] - 1.96 * d.final.mean_se[i], d.final.mean[i] + 1.96 * d.final.mean_se[i]});
+                            d.final.mean[i] - 1.96 * d.final.mean_se[i], d.final.mean[i] + 1.96 * d.final.mean_se[i],
+                            d.calibrated.mean[i], tried ? tried->after.mean[i] : d.final.mean[i], d.calibrated.residual[i],
+                            tried ? tried->after.residual[i] : d.final.residual[i]});
         }
         const fs::path dat = plots / ("diagnosis_" + test + ".dat");
         std::ofstream out(dat);
-        out << "# x measured before after residual_before residual_after band_lo band_hi before_lo before_hi after_lo after_hi\n";
+        out << "# x measured before after residual_before residual_after band_lo band_hi before_lo before_hi after_lo after_hi"
+               " calibrated tried residual_calibrated residual_tried\n";
         out.precision(10);
         for (const auto& r : rows) {
             for (std::size_t k = 0; k < r.size(); ++k) out << (k ? " " : "") << r[k];
@@ -87,16 +95,23 @@ std::vector<Plot> diagnosis_plots(const Diagnosis& d, const fs::path& plots) {
         const std::string xl = frac ? "deflection [% of D]" : "anvil displacement [mm]";
         std::ostringstream r;
         r << "set xlabel '" << xl << "'\nset ylabel 'measured - model [N]'\n";
+        const std::string tried_title = tried ? "with " + tried->chosen + " (refused)" : "";
         r << "plot " << f << " u 1:7:8 w filledcurves lc rgb '#dddddd' t '+-2 sigma (seed + measurement noise)', "
-          << f << " u 1:5 w lp pt 7 ps 0.5 lc rgb '#aa0000' t 'before', " << f
-          << " u 1:6 w lp pt 5 ps 0.5 lc rgb '#0000aa' t 'after (" << (d.found.empty() ? "no effect" : d.conclusion.substr(7)) << ")', 0 w l lc rgb 'black' t ''";
+          << f << " u 1:15 w l lw 1 dt 2 lc rgb '#666666' t 'calibrated model', "
+          << f << " u 1:5 w lp pt 7 ps 0.5 lc rgb '#aa0000' t 'base model (before)', ";
+        if (changed) r << f << " u 1:6 w lp pt 5 ps 0.5 lc rgb '#0000aa' t 'after (" << d.conclusion.substr(7) << ")', ";
+        if (tried) r << f << " u 1:16 w l lw 1 lc rgb '#008800' t '" << tried_title << "', ";
+        r << "0 w l lc rgb 'black' t ''";
         list.push_back({"diagnosis_residual_" + test, test + ": residual against the abscissa with its band", r.str()});
         std::ostringstream o;
         o << "set xlabel '" << xl << "'\nset ylabel 'force [N]'\nset key left top\n";
-        o << "plot " << f << " u 1:9:10 w filledcurves lc rgb '#f0c8c8' t 'before: 95 % of the seed mean', " << f
-          << " u 1:11:12 w filledcurves lc rgb '#c8c8f0' t 'after: 95 % of the seed mean', " << f
-          << " u 1:3 w l lw 2 lc rgb '#aa0000' t 'model before', " << f << " u 1:4 w l lw 2 lc rgb '#0000aa' t 'model after', "
-          << f << " u 1:2 w p pt 7 ps 0.5 lc rgb 'black' t 'measured'";
+        o << "plot " << f << " u 1:9:10 w filledcurves lc rgb '#f0c8c8' t 'base model: 95 % of the seed mean', ";
+        if (changed) o << f << " u 1:11:12 w filledcurves lc rgb '#c8c8f0' t 'after: 95 % of the seed mean', ";
+        o << f << " u 1:13 w l lw 1 dt 2 lc rgb '#666666' t 'calibrated model', " << f
+          << " u 1:3 w l lw 2 lc rgb '#aa0000' t 'base model (before)', ";
+        if (changed) o << f << " u 1:4 w l lw 2 lc rgb '#0000aa' t 'after (" << d.conclusion.substr(7) << ")', ";
+        if (tried) o << f << " u 1:14 w l lw 1 lc rgb '#008800' t '" << tried_title << "', ";
+        o << f << " u 1:2 w p pt 7 ps 0.5 lc rgb 'black' t 'measured'";
         list.push_back({"diagnosis_overlay_" + test, test + ": model before and after against the measured curve", o.str()});
     }
     return list;
@@ -111,7 +126,12 @@ void print_summary(const Diagnosis& d) {
         std::printf("%-12s %13.4g +- %-6.2g %13.4g +- %-6.2g %13.4g +- %-6.2g\n", b.test.c_str(), c.error, c.error_se, b.error,
                     b.error_se, a.error, a.error_se);
     }
-    if (d.options.polish) std::printf("(error before: the base model, the strengths refitted on chi2 (/diagnosis/polish))\n");
+    if (d.options.polish && d.polish_accepted)
+        std::printf("(error before: the base model, the strengths refitted on chi2 (/diagnosis/polish))\n");
+    else if (d.options.polish)
+        std::printf("(the polish was refused: it raised the geometric mean of the errors %.4g -> %.4g, more than %.3g x; "
+                    "error before = the calibrated model)\n",
+                    d.calibrated.geometric_error(), d.polished.geometric_error(), d.options.polish_tolerance);
     for (std::size_t k = 0; k < d.rounds.size(); ++k)
         for (const auto& [name, corr] : d.rounds[k].chosen_look_alikes)
             std::printf("round %zu: these data cannot tell %s from %s (signature correlation %.3f)\n", k + 1,

@@ -77,6 +77,7 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"diagnosis.max_effects", "/diagnosis/max_effects"},
             {"diagnosis.refit_iterations", "/diagnosis/refit_iterations"},
             {"diagnosis.theta_step", "/diagnosis/theta_step"},
+            {"diagnosis.polish_tolerance", "/diagnosis/polish_tolerance"},
             {"diagnosis.profile_points", "/diagnosis/profile_points"},
             {"diagnosis.profile_candidates", "/diagnosis/profile_candidates"},
             {"diagnosis.profile_expand", "/diagnosis/profile_expand"},

@@ -144,6 +144,7 @@ void validate(const DiagnoseOptions& o) {
     if (!(o.theta_step > 0 && o.theta_step < 1)) bad("theta_step", "lie in (0, 1)", fmt(o.theta_step));
     if (!(o.noise_floor > 0 && o.noise_floor < 1)) bad("noise_floor", "lie in (0, 1)", fmt(o.noise_floor));
     if (o.mc_draws < 100) bad("mc_draws", "be >= 100", std::to_string(o.mc_draws));
+    if (!(o.polish_tolerance >= 1)) bad("polish_tolerance", "be >= 1", fmt(o.polish_tolerance));
     if (o.profile_points < 0 || o.profile_points > 9) bad("profile_points", "lie in [0, 9]", std::to_string(o.profile_points));
     if (o.profile_candidates < 1) bad("profile_candidates", "be >= 1", std::to_string(o.profile_candidates));
     if (o.profile_expand < 0 || o.profile_expand > 10) bad("profile_expand", "lie in [0, 10]", std::to_string(o.profile_expand));
@@ -166,6 +167,7 @@ nlohmann::json to_json(const DiagnoseOptions& o) {
             {"refit_iterations", o.refit_iterations},
             {"theta_step", o.theta_step},
             {"polish", o.polish},
+            {"polish_tolerance", o.polish_tolerance},
             {"profile_points", o.profile_points},
             {"profile_candidates", o.profile_candidates},
             {"profile_expand", o.profile_expand},
@@ -632,7 +634,26 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
     // 2. the base model at its best (chi2) strengths
     ctx.say("base model: " + std::string(opt.polish ? "refitting the strengths on chi2" : "at the given strengths"));
     d.calibrated = ctx.state(ModelPoint{theta0, {}}, {});
-    FitState current = opt.polish ? ctx.refit(ModelPoint{theta0, {}}) : d.calibrated;
+    FitState current = d.calibrated;
+    if (opt.polish) {
+        // The chi2 refit weights rows by the whitened noise; with a large effect missing it can buy chi2 with
+        // strengths that move the tests away from the data (hidden compliance and seating: S_T 37 -> 6.7 MPa,
+        // chi2 12 100 -> 1 830, geometric error 0.51 -> 1.41, cutting z 0.5 -> 9.1), and the screening then
+        // sees a residual the strengths have bent out of shape. chi2 is the likelihood, so the polished
+        // point is the base model unless the geometric mean of the per-test errors (the confirmation rule's
+        // measure, over all tests) grows by more than polish_tolerance: a gross failure, not a trade within
+        // the noise (hidden compliance and pith core: 0.415 -> 0.491 through a cutting z 0.60 -> 1.04, both
+        // inside the measured sd, and the polished point is the better start there).
+        d.polished = ctx.refit(ModelPoint{theta0, {}});
+        d.polish_accepted = d.polished.geometric_error() <= opt.polish_tolerance * d.calibrated.geometric_error();
+        if (d.polish_accepted)
+            current = d.polished;
+        else
+            ctx.say("  polish refused: chi2 " + fmt(d.calibrated.chi2) + " -> " + fmt(d.polished.chi2) +
+                    " but the error (geometric mean over tests) rises " + fmt(d.calibrated.geometric_error()) + " -> " +
+                    fmt(d.polished.geometric_error()) + ", more than polish_tolerance " + fmt(opt.polish_tolerance) +
+                    " x; the base model is the calibrated one");
+    }
     d.initial = current;
     ctx.say("  chi2 " + fmt(current.chi2) + " over " + std::to_string(current.n) + " rows, error (geometric mean over tests) " +
             fmt(current.geometric_error()));

@@ -115,6 +115,7 @@ struct DiagnoseOptions {
     int refit_iterations = 6;                   ///< trust-region iterations per refit
     double theta_step = 0.1;                    ///< forward-difference step of theta (log) [-]; 0.05 stalled the refit (rough seed mean)
     bool polish = true;                         ///< refit theta on chi2 before the first screening
+    double polish_tolerance = 1.5;              ///< the polished point is kept unless its geometric error exceeds this x the calibrated one
     int profile_points = 3;                     ///< sizes per significant candidate in the profile (0 = rank by the score alone)
     int profile_candidates = 2;                 ///< significant candidates profiled per round (best p first)
     int profile_expand = 2;                     ///< doublings of a candidate's size while its best is the outermost
@@ -179,7 +180,9 @@ struct CandidateScore {
 /// apart (at 0.9 the part of one signature the other does not explain is sqrt(1 - 0.81) = 44 % of it).
 inline constexpr double kLookAlikeCorrelation = 0.9;
 /// The candidates of `c` whose signature correlation with `effect` is at least kLookAlikeCorrelation in
-/// magnitude, most correlated first.
+/// magnitude and that could explain the residual with a physical size (a one-sided effect only where
+/// correlation x score > 0: a stiffening pith is no alternative to a softening compliance however
+/// anti-correlated), most correlated first.
 std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect);
 
 /// The confirmation rule: BIC falls, the per-test error does not rise and the fitted size is resolved
@@ -208,7 +211,9 @@ struct Diagnosis {
     double shrinkage = 0;      ///< Schaefer-Strimmer intensity of C
     std::vector<std::uint64_t> noise_seeds;
     FitState calibrated;       ///< at theta0: the calibrated model, as given
-    FitState initial;          ///< the base model: at theta0, or after the polish if requested
+    FitState polished;         ///< the polish refit (DiagnoseOptions::polish), accepted or not
+    bool polish_accepted = false;  ///< the polished point became the base model (geometric error <= polish_tolerance x the calibrated one)
+    FitState initial;          ///< the base model: the polished point if accepted, else the calibrated one
     std::vector<DiagnosisRound> rounds;
     FitState final;
     std::vector<std::string> found;  ///< confirmed effects in order

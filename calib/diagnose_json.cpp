@@ -83,7 +83,15 @@ nlohmann::json to_json(const Diagnosis& d) {
     for (const EffectInfo& e : effect_library())
         lib.push_back({{"effect", e.name}, {"unit", e.unit}, {"phenomenon", e.phenomenon}, {"acts_on", e.acts_on},
                        {"signature", e.signature}, {"step", e.step}, {"lower", e.lower}, {"upper", e.upper}});
+    nlohmann::json polish = nullptr;  // null when /diagnosis/polish is off
+    if (d.options.polish)
+        polish = {{"accepted", d.polish_accepted},
+                  {"chi2", d.polished.chi2},
+                  {"geometric_error", d.polished.geometric_error()},
+                  {"calibrated_geometric_error", d.calibrated.geometric_error()},
+                  {"state", state_json(d.polished, names)}};
     return {{"options", to_json(d.options)},
+            {"polish", polish},
             {"noise", {{"seeds", d.noise_seeds}, {"shrinkage", d.shrinkage},
                        {"model", "Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)"}}},
             {"rows", rows},

@@ -201,8 +201,14 @@ std::vector<std::pair<std::string, double>> look_alikes(const std::vector<Candid
     std::vector<std::pair<std::string, double>> out;
     for (const CandidateScore& s : c)
         if (s.effect == effect)
-            for (const auto& [name, r] : s.correlation)
-                if (std::abs(r) >= kLookAlikeCorrelation) out.emplace_back(name, r);
+            for (const auto& [name, r] : s.correlation) {
+                if (std::abs(r) < kLookAlikeCorrelation) continue;
+                // The other effect explains this residual with a size of sign sign(r) sign(z): where only
+                // gamma > 0 is physical for it and that sign is negative, it is no alternative.
+                const double implied = r * s.z;
+                if (effect_info(name).one_sided() && implied < 0) continue;
+                out.emplace_back(name, r);
+            }
     std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return std::abs(a.second) > std::abs(b.second); });
     return out;
 }

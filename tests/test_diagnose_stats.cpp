@@ -12,6 +12,7 @@
 #include <gsl/gsl_randist.h>
 #include <gsl/gsl_rng.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -220,46 +221,62 @@ TEST_CASE("a signature the fitted parameters can absorb is never blamed", "[diag
 }
 
 TEST_CASE("candidates the data cannot tell apart are reported as look-alikes", "[diagnose]") {
-    // Identity noise, one fitted direction x; signatures A = sin(3 pi x), B = A + 0.1 cos(5 pi x) (nearly
-    // A), C = cos(2 pi x) (unlike A). Reference: the correlation of the projected signatures
-    // (I - P_x) s, computed here directly; the reported one is the same number to round-off.
+    // Identity noise, one fitted direction x; signatures A = sin(3 pi x) (compliance), B = A + 0.1 cos(5 pi x)
+    // (pith: nearly A), C = -A + 0.1 cos(7 pi x) (tool friction: nearly -A), D = cos(2 pi x) (seating:
+    // unlike A). Reference: the correlation of the projected signatures (I - P_x) s, computed here
+    // directly; the reported one is the same number to round-off. Residual +-2 A: compliance's score has
+    // that sign; pith (one-sided) is an alternative only when it would take a positive size.
     const int n = 40;
-    Eigen::MatrixXd J(n, 1), S(n, 3);
-    Eigen::VectorXd r(n);
+    Eigen::MatrixXd J(n, 1), S(n, 4);
+    Eigen::VectorXd a(n);
     for (int i = 0; i < n; ++i) {
         const double x = (i + 0.5) / n;
         J(i, 0) = x;
         S(i, 0) = std::sin(3 * M_PI * x);
         S(i, 1) = S(i, 0) + 0.1 * std::cos(5 * M_PI * x);
-        S(i, 2) = std::cos(2 * M_PI * x);
-        r(i) = 2 * S(i, 0) + 0.05 * std::sin(17.0 * i);  // deterministic small "noise"
+        S(i, 2) = -S(i, 0) + 0.1 * std::cos(7 * M_PI * x);
+        S(i, 3) = std::cos(2 * M_PI * x);
+        a(i) = 2 * S(i, 0) + 0.05 * std::sin(17.0 * i);  // deterministic small "noise"
     }
     const Eigen::MatrixXd P = Eigen::MatrixXd::Identity(n, n) - J * (J.transpose() * J).inverse() * J.transpose();
-    auto corr = [&](int a, int b) {
-        const Eigen::VectorXd u = P * S.col(a), v = P * S.col(b);
+    auto corr = [&](int i, int j) {
+        const Eigen::VectorXd u = P * S.col(i), v = P * S.col(j);
         return u.dot(v) / (u.norm() * v.norm());
     };
-    std::vector<EffectInfo> eff{effect_info("tool_friction"), effect_info("compliance"), effect_info("pith")};
-    const std::vector<CandidateScore> c =
-        score_candidates(Eigen::MatrixXd::Identity(n, n), r, J, S, eff, 1, 200);
-    REQUIRE(c.size() == 3);
-    auto reported = [&](const std::string& a, const std::string& b) {
-        for (const CandidateScore& s : c)
-            if (s.effect == a)
-                for (const auto& [name, v] : s.correlation)
-                    if (name == b) return v;
-        return std::nan("");
-    };
-    const double ab = corr(0, 1), ac = corr(0, 2);
-    REQUIRE(ab > 0.9);           // the construction: B is A plus a 10 % disturbance
-    REQUIRE(std::abs(ac) < 0.9);
-    CHECK(reported("tool_friction", "compliance") == Approx(ab).epsilon(1e-12));
-    CHECK(reported("compliance", "tool_friction") == Approx(ab).epsilon(1e-12));
-    CHECK(reported("tool_friction", "pith") == Approx(ac).margin(1e-12));
-    const auto la = look_alikes(c, "tool_friction");
-    REQUIRE(la.size() == 1);
-    CHECK(la[0].first == "compliance");
-    CHECK(look_alikes(c, "pith").empty());
+    const std::vector<EffectInfo> eff{effect_info("compliance"), effect_info("pith"), effect_info("tool_friction"),
+                                      effect_info("seating")};
+    REQUIRE(corr(0, 1) > 0.9);  // the construction: B is A plus a 10 % disturbance, C is -A plus one
+    REQUIRE(corr(0, 2) < -0.9);
+    REQUIRE(std::abs(corr(0, 3)) < 0.9);
+    for (const double sign : {1.0, -1.0}) {
+        INFO("residual " << sign << " x 2 A");
+        const std::vector<CandidateScore> c = score_candidates(Eigen::MatrixXd::Identity(n, n), sign * a, J, S, eff, 1, 200);
+        REQUIRE(c.size() == 4);
+        auto reported = [&](const std::string& e, const std::string& o) {
+            for (const CandidateScore& s : c)
+                if (s.effect == e)
+                    for (const auto& [name, v] : s.correlation)
+                        if (name == o) return v;
+            return std::nan("");
+        };
+        CHECK(reported("compliance", "pith") == Approx(corr(0, 1)).epsilon(1e-12));
+        CHECK(reported("pith", "compliance") == Approx(corr(0, 1)).epsilon(1e-12));
+        CHECK(reported("compliance", "tool_friction") == Approx(corr(0, 2)).epsilon(1e-12));
+        CHECK(reported("compliance", "seating") == Approx(corr(0, 3)).margin(1e-12));
+        std::vector<std::string> names;
+        for (const auto& la : look_alikes(c, "compliance")) names.push_back(la.first);
+        if (sign > 0) {
+            // pith would take gamma > 0 (physical); tool friction a negative size (allowed: two-sided)
+            REQUIRE(names.size() == 2);
+            CHECK(std::find(names.begin(), names.end(), "pith") != names.end());
+            CHECK(std::find(names.begin(), names.end(), "tool_friction") != names.end());
+        } else {
+            // pith would need gamma < 0: no alternative; tool friction still is
+            REQUIRE(names.size() == 1);
+            CHECK(names[0] == "tool_friction");
+        }
+        CHECK(look_alikes(c, "seating").empty());
+    }
 }
 
 TEST_CASE("a hidden effect is ranked first, its size recovered, the error at least halved", "[diagnose]") {
