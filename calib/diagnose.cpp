@@ -176,6 +176,10 @@ nlohmann::json to_json(const DiagnoseOptions& o) {
             {"mc_seed", o.mc_seed}};
 }
 
+bool keep_polish(const FitState& calibrated, const FitState& polished, double tolerance) {
+    return polished.geometric_error() <= tolerance * calibrated.geometric_error();
+}
+
 double FitState::total_error() const {
     double s = 0;
     for (const TestError& e : errors) s += e.error * e.error;
@@ -645,7 +649,7 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         // the noise (hidden compliance and pith core: 0.415 -> 0.491 through a cutting z 0.60 -> 1.04, both
         // inside the measured sd, and the polished point is the better start there).
         d.polished = ctx.refit(ModelPoint{theta0, {}});
-        d.polish_accepted = d.polished.geometric_error() <= opt.polish_tolerance * d.calibrated.geometric_error();
+        d.polish_accepted = keep_polish(d.calibrated, d.polished, opt.polish_tolerance);
         if (d.polish_accepted)
             current = d.polished;
         else

@@ -185,6 +185,10 @@ inline constexpr double kLookAlikeCorrelation = 0.9;
 /// anti-correlated), most correlated first.
 std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect);
 
+/// The polish rule: the polished base model is kept unless its geometric error (all tests) exceeds
+/// `tolerance` times the calibrated model's.
+bool keep_polish(const FitState& calibrated, const FitState& polished, double tolerance);
+
 /// The confirmation rule: BIC falls, the per-test error does not rise and the fitted size is resolved
 /// (|gamma| > z_alpha se, one-sided where only gamma > 0 is physical); sets the round's flags.
 struct DiagnosisRound;

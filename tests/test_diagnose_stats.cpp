@@ -364,6 +364,30 @@ TEST_CASE("null data: the false-alarm rate of the whole loop is near alpha", "[d
     CHECK(rate >= 0.05 - 0.021);
 }
 
+TEST_CASE("a polish that raises the geometric error more than the tolerance is refused", "[diagnose]") {
+    auto state = [](double e_bend, double e_comp, double e_cut, double se_cut = 0) {
+        FitState s;
+        s.errors = {TestError{"bending", e_bend}, TestError{"compression", e_comp}, TestError{"cutting", e_cut, se_cut}};
+        return s;
+    };
+    // The session-7 cases, numbers as measured. Compliance + seating hidden: (0.41 0.58 0.54)^(1/3) = 0.5045
+    // against (0.52 0.59 9.10)^(1/3) = 1.4081, a factor 2.791: refused at 1.5.
+    const FitState cal = state(0.41, 0.58, 0.54), bad = state(0.52, 0.59, 9.10);
+    CHECK(bad.geometric_error() / cal.geometric_error() == Approx(2.791).epsilon(1e-3));
+    CHECK_FALSE(keep_polish(cal, bad, 1.5));
+    CHECK(keep_polish(cal, bad, 3.0));
+    // Compliance + pith core: (0.205 0.585 0.597)^(1/3) = 0.4152 against (0.200 0.569 1.039)^(1/3) = 0.4909,
+    // a factor 1.18 through a cutting z inside the measured sd: kept at 1.5, refused by "must not rise".
+    const FitState cal2 = state(0.205, 0.585, 0.597), pol2 = state(0.200, 0.569, 1.039);
+    CHECK(keep_polish(cal2, pol2, 1.5));
+    CHECK_FALSE(keep_polish(cal2, pol2, 1.0));
+    // Errors count at no less than their standard error: a cutting z of 0.01 with se 0.5 counts as 0.5,
+    // so a polish moving it to 0.4 is no rise at all.
+    CHECK(keep_polish(state(0.3, 0.3, 0.01, 0.5), state(0.3, 0.3, 0.4, 0.5), 1.0));
+    // An improvement is always kept.
+    CHECK(keep_polish(bad, cal, 1.0));
+}
+
 TEST_CASE("an effect is confirmed only when BIC falls and the per-test error does not rise", "[diagnose]") {
     auto state = [](double bic, double e_bend, double e_comp, double e_cut) {
         FitState s;
