@@ -133,9 +133,8 @@ void print_summary(const Diagnosis& d) {
                     "error before = the calibrated model)\n",
                     d.calibrated.geometric_error(), d.polished.geometric_error(), d.options.polish_tolerance);
     for (std::size_t k = 0; k < d.rounds.size(); ++k)
-        for (const auto& [name, corr] : d.rounds[k].chosen_look_alikes)
-            std::printf("round %zu: these data cannot tell %s from %s (signature correlation %.3f)\n", k + 1,
-                        d.rounds[k].chosen.c_str(), name.c_str(), corr);
+        if (!d.rounds[k].chosen_look_alikes.empty())
+            std::printf("round %zu: %s\n", k + 1, look_alike_note(d.rounds[k].chosen, d.rounds[k].chosen_look_alikes).c_str());
     std::printf("%s (%d model points, %.0f s)\n", d.conclusion.c_str(), d.evaluations, d.wall_seconds);
 }
 

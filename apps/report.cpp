@@ -2,6 +2,7 @@
 
 #include "core/atomic_file.h"
 #include "core/bond_strength.h"
+#include "calib/diagnose.h"
 #include "calib/measured_data.h"
 #include "core/csv_table.h"
 #include "uq/h5_store.h"
@@ -280,10 +281,9 @@ int cmd_report(const ReportArgs& a) {
             }
             md << "\n";
             if (r.contains("look_alikes") && !r.at("look_alikes").empty()) {
-                md << "These data cannot tell " << r.at("chosen").get<std::string>() << " from";
-                for (const json& a : r.at("look_alikes"))
-                    md << " " << a.at("effect").get<std::string>() << " (signature correlation " << a.at("correlation").get<double>() << ")";
-                md << ": an effect of this group is present; which one rests on the model's form.\n\n";
+                std::vector<std::pair<std::string, double>> la;
+                for (const json& a : r.at("look_alikes")) la.emplace_back(a.at("effect").get<std::string>(), a.at("correlation").get<double>());
+                md << look_alike_note(r.at("chosen").get<std::string>(), la) << ".\n\n";
             }
             if (r.contains("delta_bic"))
                 md << "Refit: delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>()        ? " (confirmed)"

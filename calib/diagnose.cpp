@@ -25,113 +25,6 @@ std::string fmt(double v, int prec = 4) {
 }
 }  // namespace
 
-std::vector<std::size_t> OutputRows::rows_of(const std::string& t) const {
-    std::vector<std::size_t> r;
-    for (std::size_t i = 0; i < test.size(); ++i)
-        if (test[i] == t) r.push_back(i);
-    return r;
-}
-
-OutputRows output_rows(const MeasuredSet& meas) {
-    OutputRows rows;
-    const double n_set = std::max(1, meas.specimen.n_specimens);
-    auto add_curve = [&](const MeasuredCurve& mc, const std::string& t) {
-        const Curve c = measured_curve(mc, meas.specimen.diameter_m);
-        for (std::size_t k = 0; k < c.x.size(); ++k) {
-            rows.test.push_back(t);
-            rows.x.push_back(c.x[k]);
-            rows.branch.push_back(c.branch.empty() ? 0 : c.branch[k]);
-            rows.measured.push_back(c.force[k]);
-            rows.measured_sd.push_back(mc.y_sd.empty() ? 0.0 : mc.y_sd[k]);
-            rows.n_measured.push_back(n_set);
-        }
-    };
-    if (meas.bending) add_curve(*meas.bending, "bending");
-    if (meas.compression) add_curve(*meas.compression, "compression");
-    if (meas.cutting_work) {
-        rows.test.push_back("cutting");
-        rows.x.push_back(0);
-        rows.branch.push_back(0);
-        rows.measured.push_back(meas.cutting_work->mean);
-        rows.measured_sd.push_back(meas.cutting_work->sd);
-        rows.n_measured.push_back(std::max(1, meas.cutting_work->n_specimens));
-    }
-    if (rows.size() == 0) throw std::invalid_argument("diagnose: the measured set " + meas.name + " has no test data");
-    return rows;
-}
-
-DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
-                         const ParameterSpace& space) {
-    DiagnosisModel m;
-    m.theta_names = {"log_S_C", "log_S_T", "log_S_S"};
-    m.theta_lower.assign(3, std::log(space.strength_min));
-    m.theta_upper.assign(3, std::log(space.strength_max));
-    if (space.fit_modulus) {
-        m.theta_names.push_back("log_E");
-        m.theta_lower.push_back(std::log(space.modulus_min));
-        m.theta_upper.push_back(std::log(space.modulus_max));
-    }
-    const bool bend = rows.has("bending"), comp = rows.has("compression"), cut = rows.has("cutting");
-    Curve bend_grid, comp_grid;
-    if (bend) bend_grid = measured_curve(*meas.bending, meas.specimen.diameter_m);
-    if (comp) comp_grid = measured_curve(*meas.compression, meas.specimen.diameter_m);
-    const std::vector<std::size_t> rb = rows.rows_of("bending"), rc = rows.rows_of("compression"),
-                                   rw = rows.rows_of("cutting");
-    const std::size_t nrows = rows.size();
-    m.run = [=](const std::vector<ModelPoint>& points, const std::vector<std::uint64_t>& seeds) {
-        const std::size_t np = points.size(), ns = seeds.size();
-        std::vector<LabSetup> labs(np);
-        std::vector<MaterialSpec> mats(np);
-        for (std::size_t p = 0; p < np; ++p) {
-            labs[p] = lab;
-            for (const auto& [name, g] : points[p].effects) apply_effect(labs[p], name, g);
-            std::vector<double> params;
-            for (double t : points[p].theta) params.push_back(std::exp(t));
-            mats[p] = material_at(labs[p], params, cov);
-            labs[p].run.progress = nullptr;
-            labs[p].run.vtk_dir.clear();
-        }
-        struct Task {
-            std::size_t p, s;
-            int test;
-        };
-        std::vector<Task> tasks;
-        for (std::size_t p = 0; p < np; ++p)
-            for (std::size_t s = 0; s < ns; ++s) {
-                if (bend) tasks.push_back({p, s, 0});  // the longest first: better load balance
-                if (comp) tasks.push_back({p, s, 1});
-                if (cut) tasks.push_back({p, s, 2});
-            }
-        std::vector<Eigen::MatrixXd> out(np, Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(nrows), static_cast<Eigen::Index>(ns)));
-        std::vector<std::string> failures(tasks.size());
-#pragma omp parallel for schedule(dynamic, 1)
-        for (std::ptrdiff_t k = 0; k < static_cast<std::ptrdiff_t>(tasks.size()); ++k) {
-            const Task t = tasks[k];
-            const LabSetup& L = labs[t.p];
-            try {
-                if (t.test == 0) {
-                    const std::vector<double> f = resample(to_curve(run_bending(L.specimen, mats[t.p], L.bending, seeds[t.s], L.run)), bend_grid);
-                    for (std::size_t i = 0; i < rb.size(); ++i) out[t.p](rb[i], t.s) = f[i];
-                } else if (t.test == 1) {
-                    const std::vector<double> f = resample(to_curve(run_compression(L.specimen, mats[t.p], L.compression, seeds[t.s], L.run)), comp_grid);
-                    for (std::size_t i = 0; i < rc.size(); ++i) out[t.p](rc[i], t.s) = f[i];
-                } else {
-                    out[t.p](rw[0], t.s) = run_cutting(L.specimen, mats[t.p], L.cutting, seeds[t.s], L.run).cutting_work;
-                }
-            } catch (const std::exception& e) {
-                failures[k] = std::string(t.test == 0 ? "bending" : t.test == 1 ? "compression" : "cutting") + " seed " +
-                              std::to_string(seeds[t.s]) + ": " + e.what();
-            }
-        }
-        std::string failure;
-        for (const std::string& f : failures)
-            if (!f.empty()) failure += (failure.empty() ? "" : "; ") + f;
-        if (!failure.empty()) throw std::runtime_error("simulation failed: " + failure);
-        return out;
-    };
-    return m;
-}
-
 void validate(const DiagnoseOptions& o) {
     auto bad = [](const std::string& field, const std::string& rule, const std::string& got) {
         throw std::invalid_argument("diagnosis." + field + " must " + rule + " (got " + got + ")");
@@ -718,9 +611,7 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         }
         R.chosen = top.effect;
         R.chosen_look_alikes = look_alikes(R.candidates, top.effect);
-        for (const auto& [name, corr] : R.chosen_look_alikes)
-            ctx.say("  note: these data cannot tell " + top.effect + " from " + name + " (signature correlation " + fmt(corr, 3) +
-                    "): an effect of this group is present, which one rests on the model's form");
+        if (!R.chosen_look_alikes.empty()) ctx.say("  note: " + look_alike_note(top.effect, R.chosen_look_alikes));
         const EffectInfo& info = effect_info(top.effect);
         double g0 = top.profiled ? top.profile_gamma : std::clamp(top.gamma_linear, info.lower, info.upper);
         if (info.one_sided() && g0 < 0.5 * info.step) g0 = 0.5 * info.step;

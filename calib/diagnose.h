@@ -184,6 +184,8 @@ inline constexpr double kLookAlikeCorrelation = 0.9;
 /// correlation x score > 0: a stiffening pith is no alternative to a softening compliance however
 /// anti-correlated), most correlated first.
 std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect);
+/// The sentence the log, the summary and the report print for a chosen effect and its look-alikes.
+std::string look_alike_note(const std::string& chosen, const std::vector<std::pair<std::string, double>>& look_alikes);
 
 /// The polish rule: the polished base model is kept unless its geometric error (all tests) exceeds
 /// `tolerance` times the calibrated model's.

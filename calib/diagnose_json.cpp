@@ -53,12 +53,11 @@ nlohmann::json to_json(const Diagnosis& d) {
             nlohmann::json corr = nlohmann::json::object();
             for (const auto& [name, v] : r.candidates[i].correlation) corr[name] = v;
             cands[i]["correlation"] = corr;
-        }
-        for (std::size_t i = 0; i < r.candidates.size(); ++i)
             if (r.candidates[i].profiled) {
                 cands[i]["profile_gamma"] = r.candidates[i].profile_gamma;
                 cands[i]["profile_gain"] = r.candidates[i].profile_gain;
             }
+        }
         nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen}};
         if (!r.chosen.empty()) {
             nlohmann::json la = nlohmann::json::array();

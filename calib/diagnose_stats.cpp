@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <sstream>
 #include <stdexcept>
 
 namespace stalk {
@@ -211,6 +212,16 @@ std::vector<std::pair<std::string, double>> look_alikes(const std::vector<Candid
             }
     std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return std::abs(a.second) > std::abs(b.second); });
     return out;
+}
+
+std::string look_alike_note(const std::string& chosen, const std::vector<std::pair<std::string, double>>& look_alikes) {
+    std::ostringstream s;
+    s.precision(3);
+    s << "these data cannot tell " << chosen << " from";
+    for (std::size_t i = 0; i < look_alikes.size(); ++i)
+        s << (i ? ", " : " ") << look_alikes[i].first << " (signature correlation " << look_alikes[i].second << ")";
+    s << ": an effect of this group is present; which one rests on the model's form";
+    return s.str();
 }
 
 }  // namespace stalk
