@@ -51,7 +51,7 @@ Simulation make_tube(double length_factor, std::uint64_t seed) {
     return sim;
 }
 
-void engine_case(const std::string& name, double factor, int threads, int steps, bool step_loop) {
+void engine_case(const std::string& name, double factor, int threads, int steps, bool step_loop, int repeat) {
     omp_set_num_threads(threads);
     Simulation sim = make_tube(factor, 7);
     auto advance = [&](int k) {
@@ -62,22 +62,34 @@ void engine_case(const std::string& name, double factor, int threads, int steps,
         }
     };
     advance(50);  // warm-up: neighbour list, caches
-    const auto t0 = std::chrono::steady_clock::now();
-    const double c0 = process_cpu_seconds();
-    advance(steps);
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const double cpu = process_cpu_seconds() - c0;
+    // `repeat` timed runs of `steps` steps each, one after the other on the same tube: the fastest is
+    // reported (what the code can do; other load on the machine only slows a run down), the median too
+    std::vector<double> walls, cpus;
+    for (int r = 0; r < repeat; ++r) {
+        const auto t0 = std::chrono::steady_clock::now();
+        const double c0 = process_cpu_seconds();
+        advance(steps);
+        walls.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+        cpus.push_back(process_cpu_seconds() - c0);
+    }
+    const std::size_t fastest = static_cast<std::size_t>(std::min_element(walls.begin(), walls.end()) - walls.begin());
+    const double s = walls[fastest], cpu = cpus[fastest];
+    std::vector<double> sorted = walls;
+    std::sort(sorted.begin(), sorted.end());
+    const double median = sorted.size() % 2 ? sorted[sorted.size() / 2]
+                                            : 0.5 * (sorted[sorted.size() / 2 - 1] + sorted[sorted.size() / 2]);
     const double bonds = static_cast<double>(sim.bonds.intact_count());
     const double pairs = static_cast<double>(sim.contact_stats().active);
     std::printf(
         "{\"case\":\"%s\",\"particles\":%zu,\"bonds\":%.0f,\"threads\":%d,\"steps\":%d,\"seconds\":%.4f,"
         "\"time_per_step_us\":%.3f,\"particle_steps_per_s\":%.4g,\"bond_updates_per_s\":%.4g,"
         "\"contact_updates_per_s\":%.4g,\"ns_per_bond_update\":%.2f,\"cpu_us_per_step\":%.3f,"
-        "\"kernel\":\"%s\",\"driver\":\"%s\",\"thread0_share\":%.3f}\n",
+        "\"kernel\":\"%s\",\"driver\":\"%s\",\"thread0_share\":%.3f,\"repeat\":%d,"
+        "\"median_time_per_step_us\":%.3f}\n",
         name.c_str(), sim.state.size(), bonds, threads, steps, s, 1e6 * s / steps,
         sim.state.size() * static_cast<double>(steps) / s, bonds * steps / s, pairs * steps / s,
         1e9 * s / (bonds * steps), 1e6 * cpu / steps, to_string(bond_kernel_isa()).c_str(), step_loop ? "step" : "run",
-        sim.team_bounds().size() > 1 ? sim.team_bounds()[1] : 1.0);
+        sim.team_bounds().size() > 1 ? sim.team_bounds()[1] : 1.0, repeat, 1e6 * median / steps);
     std::fflush(stdout);
 }
 
@@ -121,7 +133,9 @@ int main(int argc, char** argv) {
     int repeat = 1;
     app.add_option("--case", only, "run only these cases (tube, tube4, tube16, bending, compression, cutting)")
         ->check(CLI::IsMember({"tube", "tube4", "tube16", "bending", "compression", "cutting"}));
-    app.add_option("--repeat", repeat, "laboratory cases: run each this many times, report the fastest")
+    app.add_option("--repeat", repeat,
+                   "run each case this many times and report the fastest (engine cases: consecutive runs of "
+                   "--steps steps on the same tube, the median is printed too)")
         ->check(CLI::PositiveNumber);
     bool step_loop = false;
     app.add_flag("--step-loop", step_loop,
@@ -146,9 +160,9 @@ int main(int argc, char** argv) {
         return only.empty() || std::find(only.begin(), only.end(), c) != only.end();
     };
     for (int threads : thread_counts) {
-        if (wanted("tube")) engine_case("tube", 1, threads, steps, step_loop);
-        if (wanted("tube4")) engine_case("tube4", 4, threads, std::max(1, steps / 4), step_loop);
-        if (wanted("tube16")) engine_case("tube16", 16, threads, std::max(1, steps / 16), step_loop);
+        if (wanted("tube")) engine_case("tube", 1, threads, steps, step_loop, repeat);
+        if (wanted("tube4")) engine_case("tube4", 4, threads, std::max(1, steps / 4), step_loop, repeat);
+        if (wanted("tube16")) engine_case("tube16", 16, threads, std::max(1, steps / 16), step_loop, repeat);
         for (const char* test : {"bending", "compression", "cutting"})
             if (wanted(test)) lab_case(test, threads, repeat);
     }

@@ -63,21 +63,20 @@ inline void store_records(const double (*R)[kLanes], double* rec) {
 }
 #include "core/bond_kernel_impl.h"
 
-void gather_records(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries, std::size_t p0,
-                    std::size_t p1, double* f, double* t) {
-    for (std::size_t p = p0; p < p1; ++p) {
-        const std::uint32_t e0 = offset[p], e1 = offset[p + 1];
-        if (e0 == e1) continue;
-        double fx = 0, fy = 0, fz = 0, mx = 0, my = 0, mz = 0;
-        for (std::uint32_t e = e0; e < e1; ++e) {
-            const double* r = rec + entries[e];
-            fx += r[kRecForce], fy += r[kRecForce + 1], fz += r[kRecForce + 2];
-            mx += r[kRecMoment], my += r[kRecMoment + 1], mz += r[kRecMoment + 2];
-        }
-        f[3 * p] += fx, f[3 * p + 1] += fy, f[3 * p + 2] += fz;
-        t[3 * p] += mx, t[3 * p + 1] += my, t[3 * p + 2] += mz;
+inline void gather_one(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries, std::size_t p,
+                       double* f, double* t) {
+    const std::uint32_t e0 = offset[p], e1 = offset[p + 1];
+    if (e0 == e1) return;
+    double fx = 0, fy = 0, fz = 0, mx = 0, my = 0, mz = 0;
+    for (std::uint32_t e = e0; e < e1; ++e) {
+        const double* r = rec + entries[e];
+        fx += r[kRecForce], fy += r[kRecForce + 1], fz += r[kRecForce + 2];
+        mx += r[kRecMoment], my += r[kRecMoment + 1], mz += r[kRecMoment + 2];
     }
+    f[3 * p] += fx, f[3 * p + 1] += fy, f[3 * p + 2] += fz;
+    t[3 * p] += mx, t[3 * p + 1] += my, t[3 * p + 2] += mz;
 }
+#include "core/bond_gather_impl.h"
 }  // namespace portable
 
 #ifdef STALK_HAVE_X86_VARIANTS
@@ -133,25 +132,24 @@ inline void store_records(const double (*R)[kLanes], double* rec) {
 #include "core/bond_kernel_impl.h"
 
 /// 4-wide sums (the fourth lane is 0); also used by the AVX-512 variant
-inline void gather_records(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries,
-                           std::size_t p0, std::size_t p1, double* f, double* t) {
-    for (std::size_t p = p0; p < p1; ++p) {
-        const std::uint32_t e0 = offset[p], e1 = offset[p + 1];
-        if (e0 == e1) continue;
-        __m256d F = _mm256_setzero_pd(), M = _mm256_setzero_pd();
-        for (std::uint32_t e = e0; e < e1; ++e) {
-            const double* r = rec + entries[e];
-            F = _mm256_add_pd(F, _mm256_loadu_pd(r + kRecForce));
-            M = _mm256_add_pd(M, _mm256_loadu_pd(r + kRecMoment));
-        }
-        const __m128d flo = _mm256_castpd256_pd128(F), fhi = _mm256_extractf128_pd(F, 1);
-        const __m128d mlo = _mm256_castpd256_pd128(M), mhi = _mm256_extractf128_pd(M, 1);
-        _mm_storeu_pd(f + 3 * p, _mm_add_pd(_mm_loadu_pd(f + 3 * p), flo));
-        _mm_store_sd(f + 3 * p + 2, _mm_add_sd(_mm_load_sd(f + 3 * p + 2), fhi));
-        _mm_storeu_pd(t + 3 * p, _mm_add_pd(_mm_loadu_pd(t + 3 * p), mlo));
-        _mm_store_sd(t + 3 * p + 2, _mm_add_sd(_mm_load_sd(t + 3 * p + 2), mhi));
+inline void gather_one(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries, std::size_t p,
+                       double* f, double* t) {
+    const std::uint32_t e0 = offset[p], e1 = offset[p + 1];
+    if (e0 == e1) return;
+    __m256d F = _mm256_setzero_pd(), M = _mm256_setzero_pd();
+    for (std::uint32_t e = e0; e < e1; ++e) {
+        const double* r = rec + entries[e];
+        F = _mm256_add_pd(F, _mm256_loadu_pd(r + kRecForce));
+        M = _mm256_add_pd(M, _mm256_loadu_pd(r + kRecMoment));
     }
+    const __m128d flo = _mm256_castpd256_pd128(F), fhi = _mm256_extractf128_pd(F, 1);
+    const __m128d mlo = _mm256_castpd256_pd128(M), mhi = _mm256_extractf128_pd(M, 1);
+    _mm_storeu_pd(f + 3 * p, _mm_add_pd(_mm_loadu_pd(f + 3 * p), flo));
+    _mm_store_sd(f + 3 * p + 2, _mm_add_sd(_mm_load_sd(f + 3 * p + 2), fhi));
+    _mm_storeu_pd(t + 3 * p, _mm_add_pd(_mm_loadu_pd(t + 3 * p), mlo));
+    _mm_store_sd(t + 3 * p + 2, _mm_add_sd(_mm_load_sd(t + 3 * p + 2), mhi));
 }
+#include "core/bond_gather_impl.h"
 }  // namespace avx2
 #pragma GCC pop_options
 
@@ -276,6 +274,16 @@ void gather_bond_records(const double* rec, const std::uint32_t* offset, const s
     if (current_isa() != BondKernelIsa::Portable) return avx2::gather_records(rec, offset, entries, p0, p1, f, t);
 #endif
     portable::gather_records(rec, offset, entries, p0, p1, f, t);
+}
+
+void gather_bond_records_listed(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries,
+                                const std::uint32_t* particles, std::size_t count, const std::uint32_t* first_block,
+                                std::size_t block_begin, bool spanning, double* f, double* t) {
+#ifdef STALK_HAVE_X86_VARIANTS
+    if (current_isa() != BondKernelIsa::Portable)
+        return avx2::gather_listed(rec, offset, entries, particles, count, first_block, block_begin, spanning, f, t);
+#endif
+    portable::gather_listed(rec, offset, entries, particles, count, first_block, block_begin, spanning, f, t);
 }
 
 BondKernelIsa bond_kernel_isa() { return current_isa(); }

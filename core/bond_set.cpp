@@ -141,6 +141,26 @@ void BondSet::pack(std::size_t n) {
         adj_slot_[fill_i[slot_i_[k]]++] = base + static_cast<std::uint32_t>(kRecSideI);
         adj_slot_[fill_j[slot_j_[k]]++] = base + static_cast<std::uint32_t>(kRecSideJ);
     }
+    // the order of the fused gather (team_apply): by last block, counting sort
+    const std::size_t n_blocks = n_slots_ / kBondBlock;
+    std::vector<std::uint32_t> last_block(n, 0);
+    first_block_.assign(n, 0);
+    ready_.assign(n_blocks + 2, 0);
+    for (std::size_t p = 0; p < n; ++p) {
+        if (adj_offset_[p] == adj_offset_[p + 1]) continue;
+        std::uint32_t lo = UINT32_MAX, hi = 0;
+        for (std::uint32_t e = adj_offset_[p]; e < adj_offset_[p + 1]; ++e) {
+            const auto blk = static_cast<std::uint32_t>(adj_slot_[e] / kBondRecord / kBondBlock);
+            lo = std::min(lo, blk), hi = std::max(hi, blk);
+        }
+        first_block_[p] = lo, last_block[p] = hi;
+        ++ready_[hi + 2];
+    }
+    for (std::size_t b = 2; b < ready_.size(); ++b) ready_[b] += ready_[b - 1];
+    gather_order_.assign(ready_.back(), 0);
+    for (std::size_t p = 0; p < n; ++p)
+        if (adj_offset_[p] != adj_offset_[p + 1]) gather_order_[ready_[last_block[p] + 1]++] = static_cast<std::uint32_t>(p);
+    ready_.pop_back();  // now ready_[b] = particles whose last block is < b, b = 0 .. n_blocks
     packed_intact_ = intact;
     packed_particles_ = n;
     packed_bonds_ = nb;
@@ -196,11 +216,37 @@ void BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
     const std::size_t n = s.size();
     const unsigned nt = static_cast<unsigned>(part.nt);
     const std::size_t n_blocks = n_slots_ / kBondBlock;
-    // 1. evaluate this thread's blocks (independent of every other block)
+    const std::size_t b0 = part.begin(n_blocks), b1 = part.end(n_blocks);
+    double* f = s.f.data()->data();
+    double* t = s.t.data()->data();
+    if (!softening_) {
+        // 1. evaluate this thread's blocks (independent of every other block) a tile at a time, and
+        // after each tile gather the particles whose records all lie in this thread's blocks evaluated
+        // so far, while those records are in cache; 2. after the barrier, the particles whose records
+        // start in an earlier thread's blocks and end in this thread's
+        constexpr std::size_t kTile = 16;  // blocks: 128 bonds, 16 KiB of records
+        std::size_t broken = 0, g = ready_[b0];
+        for (std::size_t tb = b0; tb < b1; tb += kTile) {
+            const std::size_t te = std::min(b1, tb + kTile);
+            broken += evaluate_bond_blocks(args_, tb, te);
+            gather_bond_records_listed(rec_.data(), adj_offset_.data(), adj_slot_.data(), gather_order_.data() + g,
+                                       ready_[te] - g, first_block_.data(), b0, false, f, t);
+            g = ready_[te];
+        }
+        team_broken_[static_cast<std::size_t>(part.tid)].broken = broken;
+        barrier.wait(nt, part.tid);
+        if (b0 > 0)
+            gather_bond_records_listed(rec_.data(), adj_offset_.data(), adj_slot_.data(),
+                                       gather_order_.data() + ready_[b0], ready_[b1] - ready_[b0], first_block_.data(),
+                                       b0, true, f, t);
+        return;
+    }
+    // with softening: every block's outputs first, then the damage pass (serial, bond order), then the
+    // gather per particle in CSR order (deterministic whatever the thread count)
     team_broken_[static_cast<std::size_t>(part.tid)].broken =
         evaluate_bond_blocks(args_, part.begin(n_blocks), part.end(n_blocks));
     barrier.wait(nt, part.tid);
-    if (softening_) {  // needs every block's outputs; serial in bond order
+    {
         if (part.tid == 0) {
             const std::uint64_t t0 = team_ticks();
             softened_broken_ = soften();
@@ -208,9 +254,7 @@ void BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
         }
         barrier.wait(nt, part.tid);
     }
-    // 2. gather per particle in CSR order (deterministic whatever the thread count)
-    gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), part.begin(n), part.end(n),
-                        s.f.data()->data(), s.t.data()->data());
+    gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), part.begin(n), part.end(n), f, t);
 }
 
 std::size_t BondSet::end_apply(const ParticleState& s, double t) {

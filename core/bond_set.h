@@ -142,6 +142,10 @@ struct BondSet {
     // CSR over particles: adj_slot_[adj_offset_[p] .. adj_offset_[p+1]) are the offsets in rec_ of the
     // record halves p receives, first of the bonds where p is i, then where p is j, each in bond order.
     std::vector<std::uint32_t> adj_offset_, adj_slot_;
+    // Fused evaluation and gather (no softening): the particles with bonds ordered by the last kernel
+    // block their records come from (ties by index); ready_[b] counts those whose last block is < b, so a
+    // thread that has evaluated blocks up to b can gather them while their records are still in cache.
+    std::vector<std::uint32_t> gather_order_, ready_, first_block_;
     std::unordered_map<std::uint32_t, BondLoads> failed_loads_;  // loads at failure of bonds broken in apply
     mutable std::vector<std::pair<std::uint32_t, std::uint32_t>> sorted_pairs_;  // cache for bonded()
     mutable bool pairs_dirty_ = true;

@@ -48,8 +48,11 @@ struct ParticleState {
     std::vector<std::uint8_t> dof;  ///< DofFlags
     std::vector<Vec3> v_prescribed;  ///< velocity imposed on fixed translation axes [m/s]
     std::vector<Vec3> w_prescribed;  ///< angular velocity imposed when kFixRot [rad/s]
-    std::vector<Vec3> f_external;    ///< constant external force applied each step [N]
-    std::vector<Vec3> t_external;    ///< constant external torque applied each step [N·m]
+    /// Constant external force applied each step [N]. Simulation::run() (and step()) reads which
+    /// particles carry one when it starts: a change made inside run()'s after_step callback takes
+    /// effect at the next run() call.
+    std::vector<Vec3> f_external;
+    std::vector<Vec3> t_external;    ///< constant external torque applied each step [N·m] (as f_external)
     std::vector<std::int32_t> group;  ///< user tag (e.g. ring index) for output and selection
 
     std::size_t size() const { return x.size(); }

@@ -164,6 +164,7 @@ std::size_t Simulation::run(std::size_t max_steps, const std::function<bool()>& 
     if (!initialized_) throw std::logic_error("Simulation::step() / run() called before initialize()");
     const int team = planned_team();
     std::size_t done = 0;
+    scan_external_loads();
     if (team <= 1) {
         while (done < max_steps) {
             step_serial();
@@ -215,6 +216,16 @@ std::size_t Simulation::run(std::size_t max_steps, const std::function<bool()>& 
     if (error) std::rethrow_exception(error);
 #endif
     return done;
+}
+
+void Simulation::scan_external_loads() {
+    const std::size_t n = state.size(), n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
+    chunk_external_.assign(n_chunks, 0);
+    for (std::size_t c = 0; c < n_chunks; ++c) {
+        const std::size_t p0 = c * kParticleChunk, m = std::min(n, p0 + kParticleChunk) - p0;
+        chunk_external_[c] =
+            any_nonzero(state.f_external[p0].data(), 3 * m) || any_nonzero(state.t_external[p0].data(), 3 * m);
+    }
 }
 
 void Simulation::step_begin(int team) {
@@ -516,11 +527,12 @@ void Simulation::integrate_chunk(std::size_t c, double* sums) {
         &Simulation::integrate_range<true, false, false>, &Simulation::integrate_range<true, false, true>,
         &Simulation::integrate_range<true, true, false>,  &Simulation::integrate_range<true, true, true>};
     // Each chunk is integrated by the leanest loop that covers the terms its particles use (prescribed
-    // DOF, external loads: scanned every step, so later changes to the state are honoured; damping
-    // options); which loop runs depends on the chunk only, never on the thread count.
+    // DOF: scanned every step, so later changes to the state are honoured; external loads: scanned at
+    // the start of every run() (scan_external_loads), 48 bytes per particle that are almost always
+    // zero; damping options); which loop runs depends on the chunk only, never on the thread count.
     const std::size_t p0 = c * kParticleChunk, p1 = std::min(n, p0 + kParticleChunk), m = p1 - p0;
     const bool dof = any_nonzero(state.dof.data() + p0, m);
-    const bool ext = any_nonzero(state.f_external[p0].data(), 3 * m) || any_nonzero(state.t_external[p0].data(), 3 * m);
+    const bool ext = c < chunk_external_.size() && chunk_external_[c] != 0;
     const int variant = (dof ? 4 : 0) + (ext ? 2 : 0) + (any_damp ? 1 : 0);
     if (variant <= 1) {  // free particles, damped or not: vectorised kernel
         ParticleStepArgs a;

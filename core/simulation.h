@@ -128,6 +128,9 @@ class Simulation {
     std::vector<Vec3> x0_;  // positions at initialisation (gravity potential reference)
     bool has_bond_damping_ = false;
     std::vector<double> integrate_sums_;  // kSums per particle chunk
+    std::vector<std::uint8_t> chunk_external_;  // per particle chunk: any external load (scan_external_loads)
+    /// Which chunks carry external loads (state.f_external / t_external), at the start of every run().
+    void scan_external_loads();
     bool forces_zero_ = false;            // state.f / state.t were left zero by the last step
     TeamBarrier barrier_;                 // of the step's parallel region
     struct alignas(64) TeamWork {

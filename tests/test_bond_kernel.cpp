@@ -282,16 +282,21 @@ TEST_CASE("strengths <= 0 break at the first evaluation, in the first non-positi
 
 TEST_CASE("kernel loads are gathered into particle forces; results do not depend on the thread count",
           "[bond][kernel]") {
-    // a connected cluster: particles shared by several bonds (CSR gather with both sides)
+    // a connected cluster: particles shared by several bonds (CSR gather with both sides); 200
+    // particles and 267 bonds = 34 kernel blocks, so one thread's fused evaluate-and-gather walks
+    // three tiles, and two long bonds make particles 0, 3, 100 and 199 take records from blocks
+    // far apart: with 2 and 3 threads they are gathered after the barrier (BondSet::team_apply)
     std::mt19937_64 rng(5);
     std::uniform_real_distribution<double> U(-1.0, 1.0);
     Case c;
-    const int n = 60;
+    const int n = 200;
     for (int k = 0; k < n; ++k) c.state.add_sphere(Vec3(2e-3 * k, 1e-4 * U(rng), 1e-4 * U(rng)), 1e-3, 1000);
     BondMaterial m;
     m.damping_ratio = 0.2;
     for (int k = 0; k + 1 < n; ++k) c.bonds.add(c.state, k, k + 1, m, {});
     for (int k = 0; k + 2 < n; k += 3) c.bonds.add(c.state, k + 2, k, m, {});  // i > j as well
+    c.bonds.add(c.state, 0, n - 1, m, {});
+    c.bonds.add(c.state, n / 2, 3, m, {});
     for (int k = 0; k < n; ++k) {
         c.state.x[k] += 2e-5 * Vec3(U(rng), U(rng), U(rng));
         c.state.q[k] = random_rotation(rng, 0.02 * U(rng));
