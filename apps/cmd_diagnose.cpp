@@ -22,6 +22,7 @@
 #include <omp.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -135,6 +136,21 @@ void print_summary(const Diagnosis& d) {
     for (std::size_t k = 0; k < d.rounds.size(); ++k)
         if (!d.rounds[k].chosen_look_alikes.empty())
             std::printf("round %zu: %s\n", k + 1, look_alike_note(d.rounds[k].chosen, d.rounds[k].chosen_look_alikes).c_str());
+    if (!d.rounds.empty()) {  // what the last round could not have seen at any physical size
+        std::string blind;
+        for (const CandidateScore& c : d.rounds.back().candidates)
+            if (!detectable_in_bounds(c)) {
+                const EffectInfo& e = effect_info(c.effect);
+                std::ostringstream one;
+                one.precision(3);
+                if (std::isfinite(c.detection_limit))
+                    one << c.effect << " (detectable from " << c.detection_limit << " " << e.unit << ", bounds " << e.lower << " .. " << e.upper << ")";
+                else
+                    one << c.effect << " (absorbed by the fitted parameters)";
+                blind += (blind.empty() ? "" : ", ") + one.str();
+            }
+        if (!blind.empty()) std::printf("not detectable inside its physical bounds with these data: %s\n", blind.c_str());
+    }
     std::printf("%s (%d model points, %.0f s)\n", d.conclusion.c_str(), d.evaluations, d.wall_seconds);
 }
 

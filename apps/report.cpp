@@ -271,10 +271,17 @@ int cmd_report(const ReportArgs& a) {
         int round = 0;
         for (const json& r : d.at("rounds")) {
             md << "Round " << ++round << (r.at("chosen").get<std::string>().empty() ? ": nothing significant" : ": chose " + r.at("chosen").get<std::string>())
-               << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed | profile: best size, chi2 removed |\n|---|---|---|---|---|---|---|\n";
+               << (r.value("structure_driven", false) ? " (no score significant; the remainder, p " + std::to_string(r.at("remainder_p").get<double>()) + ", was)" : std::string())
+               << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed | detectable from | profile: best size, chi2 removed |\n|---|---|---|---|---|---|---|---|\n";
             for (const json& c : r.at("candidates")) {
                 md << "| " << c.at("rank").get<int>() << " | " << c.at("effect").get<std::string>() << " | " << c.at("score_t").get<double>()
                    << " | " << c.at("p").get<double>() << " | " << c.at("p_adjusted").get<double>() << " | " << c.at("unabsorbed").get<double>() << " | ";
+                if (c.contains("detection_limit") && c.at("detection_limit").is_number())
+                    md << c.at("detection_limit").get<double>() << " " << c.at("unit").get<std::string>()
+                       << (c.value("detectable_in_bounds", true) ? "" : " (beyond its bounds)");
+                else
+                    md << "-";
+                md << " | ";
                 if (c.contains("profile_gamma") && c.at("profile_gain").is_number())
                     md << c.at("profile_gamma").get<double>() << " " << c.at("unit").get<std::string>() << ", " << c.at("profile_gain").get<double>();
                 md << " |\n";
@@ -286,7 +293,8 @@ int cmd_report(const ReportArgs& a) {
                 md << look_alike_note(r.at("chosen").get<std::string>(), la) << ".\n\n";
             }
             if (r.contains("delta_bic"))
-                md << "Refit: delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>()        ? " (confirmed)"
+                md << "Refit" << (r.value("split_start", false) ? " (the split start won: earlier effects halved, this one doubled)" : "")
+                   << ": delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>()        ? " (confirmed)"
                        : !r.value("error_improved", true) ? " (not confirmed: the geometric mean of the errors of the tests it acts on rises)"
                        : !(r.at("delta_bic").get<double>() < 0) ? " (not confirmed: BIC)"
                                                                 : " (not confirmed: the fitted size is not resolved)") << "\n\n";

@@ -61,6 +61,7 @@ nlohmann::json to_json(const DiagnoseOptions& o) {
             {"theta_step", o.theta_step},
             {"polish", o.polish},
             {"polish_tolerance", o.polish_tolerance},
+            {"continue_on_structure", o.continue_on_structure},
             {"profile_points", o.profile_points},
             {"profile_candidates", o.profile_candidates},
             {"profile_expand", o.profile_expand},
@@ -413,11 +414,14 @@ std::vector<double> profile_grid(const CandidateScore& c, int points) {
 /// whether anything is significant is still the score test's decision (the false-alarm rate is
 /// unchanged), and the rest keep their order by p behind them.
 void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint& base, const Eigen::MatrixXd& Jall,
-             const Eigen::VectorXd& m0) {
+             const Eigen::VectorXd& m0, bool structure_driven) {
     const DiagnoseOptions& opt = ctx.opt;
     std::vector<std::size_t> chosen;
-    for (std::size_t i = 0; i < cands.size() && static_cast<int>(chosen.size()) < opt.profile_candidates; ++i)
+    // structure_driven: nothing is significant; the top candidate alone is profiled (for its size)
+    if (structure_driven && !cands.empty()) chosen.push_back(0);
+    for (std::size_t i = 0; !structure_driven && i < cands.size() && static_cast<int>(chosen.size()) < opt.profile_candidates; ++i)
         if (cands[i].p_adjusted < opt.alpha) chosen.push_back(i);
+    if (chosen.empty()) return;
     // projector onto the complement of the fitted directions in the whitened space
     Eigen::MatrixXd X(Jall.rows(), Jall.cols());
     for (Eigen::Index j = 0; j < Jall.cols(); ++j) X.col(j) = ctx.whiten(Jall.col(j));
@@ -597,15 +601,33 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
             for (std::size_t j = 0; j < gp.size(); ++j)
                 Jall.col(static_cast<Eigen::Index>(nt + j)) = (G[j].rowwise().mean() - m0) / (gp[j].effects[j].second - base.effects[j].second);
         }
-        R.candidates = score_candidates(d.sigma, ctx.ym - m0, Jall, S, remaining, derive_seed(opt.mc_seed, static_cast<std::uint64_t>(round)), opt.mc_draws);
+        R.candidates = score_candidates(d.sigma, ctx.ym - m0, Jall, S, remaining, derive_seed(opt.mc_seed, static_cast<std::uint64_t>(round)), opt.mc_draws, opt.alpha);
         for (const CandidateScore& c : R.candidates)
             ctx.say("  " + std::to_string(c.rank) + ". " + c.effect + "  t " + fmt(c.t, 3) + "  p " + fmt(c.p, 3) +
-                    "  p_adj " + fmt(c.p_adjusted, 3) + "  unabsorbed " + fmt(c.unabsorbed, 2));
-        if (R.candidates.front().p_adjusted < opt.alpha && opt.profile_points > 0)
-            profile(ctx, R.candidates, base, Jall, m0);
+                    "  p_adj " + fmt(c.p_adjusted, 3) + "  unabsorbed " + fmt(c.unabsorbed, 2) + "  detectable from " +
+                    (std::isfinite(c.detection_limit) ? fmt(c.detection_limit, 3) + " " + effect_info(c.effect).unit : "-") +
+                    (detectable_in_bounds(c) ? "" : " (beyond its bounds)"));
+        {
+            const CandidateScore& c = R.candidates.front();
+            R.remainder_p = c.dof > 0 ? gsl_cdf_chisq_Q(c.dispersion * c.dof, c.dof) : 1.0;
+        }
+        if (!(R.candidates.front().p_adjusted < opt.alpha)) {
+            if (!(opt.continue_on_structure && !d.found.empty() && R.remainder_p < opt.alpha)) {
+                ctx.say("  nothing significant at alpha " + fmt(opt.alpha) + " (remainder: dispersion " +
+                        fmt(R.candidates.front().dispersion, 3) + ", p " + fmt(R.remainder_p, 3) + ")");
+                d.rounds.push_back(std::move(R));
+                break;
+            }
+            R.structure_driven = true;
+            ctx.say("  no score significant, but the remainder is (dispersion " + fmt(R.candidates.front().dispersion, 3) +
+                    " on " + fmt(R.candidates.front().dof, 3) + " dof, p " + fmt(R.remainder_p, 3) +
+                    "): the first effect's misfit may hide another; trying " + R.candidates.front().effect);
+        }
+        if (opt.profile_points > 0) profile(ctx, R.candidates, base, Jall, m0, R.structure_driven);
         const CandidateScore& top = R.candidates.front();
-        if (!(top.p_adjusted < opt.alpha)) {
-            ctx.say("  nothing significant at alpha " + fmt(opt.alpha));
+        if (R.structure_driven && !(top.profiled && top.profile_gain > 0)) {
+            ctx.say("  " + top.effect + " removes none of the remainder at the sizes profiled: stopping");
+            R.structure_driven = false;
             d.rounds.push_back(std::move(R));
             break;
         }
@@ -619,6 +641,27 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         start.effects.emplace_back(top.effect, g0);
         ctx.say("  refitting with " + top.effect + " from gamma " + fmt(g0) + " " + info.unit);
         R.after = ctx.refit(start);
+        if (!base.effects.empty()) {
+            // The effects found before were fitted while this one was missing and may have taken its part
+            // (example study, compliance 5e-6 m/N + seating 6e-4 m hidden: seating alone refitted to 1.35e-3,
+            // and a refit from there with compliance added stayed in that valley: chi2 701 -> 670). A second
+            // start splits the misfit the other way, the earlier effects at half their sizes and this one at
+            // twice its start size; the lower chi2 wins (there: 33.8, seating 6.66e-4, compliance 5.09e-6).
+            ModelPoint split = base;
+            for (auto& e : split.effects) e.second *= 0.5;
+            split.effects.emplace_back(top.effect, std::clamp(2.0 * g0, info.lower, info.upper));
+            ctx.say("  refitting again from the split start (earlier effects x 0.5, " + top.effect + " x 2)");
+            try {
+                FitState alt = ctx.refit(split);
+                ctx.say("    chi2 " + fmt(alt.chi2) + " from the split start, " + fmt(R.after.chi2) + " from the first");
+                if (alt.chi2 < R.after.chi2) {
+                    R.after = std::move(alt);
+                    R.split_start = true;
+                }
+            } catch (const std::runtime_error& e) {
+                ctx.say(std::string("    the split start failed (the first start stands): ") + e.what());
+            }
+        }
         confirm(R, opt.alpha);
         ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
                 info.unit + ", chi2 " + fmt(R.before.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +

@@ -120,6 +120,11 @@ struct DiagnoseOptions {
     int profile_candidates = 2;                 ///< significant candidates profiled per round (best p first)
     int profile_expand = 2;                     ///< doublings of a candidate's size while its best is the outermost
     double noise_floor = 1e-3;                  ///< sd floor, fraction of the test's largest |y_m|
+    /// After a confirmed effect, a round whose score tests find nothing still tries its best candidate
+    /// when the remainder (what no candidate signature explains, chi2 test on its dof) is significant
+    /// at alpha: the first effect's nonlinear misfit inflates the noise level the scores are tested
+    /// against and can hide a second effect. The refit, BIC and error rules decide as in any round.
+    bool continue_on_structure = true;
     int mc_draws = 20000;                       ///< draws of the family-wise adjustment
     std::uint64_t mc_seed = 1;                  ///< its generator seed (round r uses derive_seed(mc_seed, r))
 };
@@ -163,6 +168,12 @@ struct CandidateScore {
     int rank = 0;
     double unabsorbed = 0;    ///< |w~| / |w|: the part of the signature the strengths cannot absorb
     double gamma_linear = 0;  ///< one-step estimate of gamma [effect unit]
+    /// Detection limit: the size whose expected score, to first order at gamma = 0, just reaches the
+    /// round's family-wise critical value at alpha (detected about half the time) against this round's
+    /// noise level: t_crit sqrt(dispersion) / |w~|, in the effect's unit and sign (+ for a one-sided
+    /// effect). INFINITY for an absorbed candidate. Beyond the effect's bounds: these tests, at this
+    /// noise, cannot see it at any physical size.
+    double detection_limit = INFINITY;
     // The profile (significant candidates only, DiagnoseOptions::profile_points > 0): the model run with
     // the effect itself at a few sizes around gamma_linear (doubled while the outermost is best), the fitted
     // directions projected out linearly.
@@ -175,6 +186,9 @@ struct CandidateScore {
     /// effects apart (their scores are then near-duplicates, which the family-wise adjustment accounts for).
     std::vector<std::pair<std::string, double>> correlation;
 };
+
+/// Whether the candidate's detection limit lies inside its effect's physical bounds (EffectInfo).
+bool detectable_in_bounds(const CandidateScore& c);
 
 /// |correlation| at or above which two candidates are reported as look-alikes: the data cannot tell them
 /// apart (at 0.9 the part of one signature the other does not explain is sqrt(1 - 0.81) = 44 % of it).
@@ -203,6 +217,13 @@ struct DiagnosisRound {
     /// Candidates the data cannot tell apart from the chosen one (look_alikes): the round found an effect
     /// of this group, and which member it is rests on the model's form, not on these data.
     std::vector<std::pair<std::string, double>> chosen_look_alikes;
+    /// The round went on although no score was significant (DiagnoseOptions::continue_on_structure):
+    /// the remainder's chi2 test, remainder_p < alpha, decided.
+    bool structure_driven = false;
+    double remainder_p = 1;    ///< chi2 test of the remainder (shared dispersion x dof on dof) [-]
+    /// The refit that won started from the split point (earlier effects halved, this one doubled), not
+    /// from the earlier effects' sizes (rounds after the first run both).
+    bool split_start = false;
     bool confirmed = false;    ///< delta_bic < 0, error_improved and size_resolved
     bool error_improved = false;  ///< geometric_error over the chosen effect's tests does not rise
     bool size_resolved = false;   ///< |gamma| / gamma_se beyond the normal quantile of alpha
@@ -242,10 +263,11 @@ Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda
 Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
                                  double noise_floor);
 /// Score statistics of the candidate signatures S (rows x m, per unit gamma) against residual r,
-/// with the columns of J (rows x p) projected out, under covariance Sigma.
+/// with the columns of J (rows x p) projected out, under covariance Sigma; alpha: the family-wise level
+/// the detection limits refer to.
 std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,
                                              const Eigen::MatrixXd& J, const Eigen::MatrixXd& S,
                                              const std::vector<EffectInfo>& effects, std::uint64_t mc_seed = 1,
-                                             int mc_draws = 20000);
+                                             int mc_draws = 20000, double alpha = 0.05);
 
 }  // namespace stalk

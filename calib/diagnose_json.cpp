@@ -47,6 +47,8 @@ nlohmann::json to_json(const Diagnosis& d) {
                              {"dispersion", c.dispersion}, {"dof", c.dof},
                              {"lm", c.lm},         {"p", c.p},             {"p_adjusted", c.p_adjusted},
                              {"unabsorbed", c.unabsorbed}, {"gamma_linear", c.gamma_linear}, {"step", c.step},
+                             {"detection_limit", std::isfinite(c.detection_limit) ? nlohmann::json(c.detection_limit) : nlohmann::json()},
+                             {"detectable_in_bounds", detectable_in_bounds(c)},
                              {"unit", effect_info(c.effect).unit}, {"one_sided", effect_info(c.effect).one_sided()},
                              {"sensitivity", c.sensitivity}});
         for (std::size_t i = 0; i < r.candidates.size(); ++i) {
@@ -58,7 +60,8 @@ nlohmann::json to_json(const Diagnosis& d) {
                 cands[i]["profile_gain"] = r.candidates[i].profile_gain;
             }
         }
-        nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen}};
+        nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen},
+                             {"remainder_p", r.remainder_p}, {"structure_driven", r.structure_driven}};
         if (!r.chosen.empty()) {
             nlohmann::json la = nlohmann::json::array();
             for (const auto& [name, v] : r.chosen_look_alikes) la.push_back({{"effect", name}, {"correlation", v}});
@@ -69,6 +72,7 @@ nlohmann::json to_json(const Diagnosis& d) {
             jr["confirmed"] = r.confirmed;
             jr["error_improved"] = r.error_improved;
             jr["size_resolved"] = r.size_resolved;
+            jr["split_start"] = r.split_start;
         }
         rounds.push_back(jr);
     }

@@ -76,7 +76,7 @@ Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& 
 std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,
                                              const Eigen::MatrixXd& J, const Eigen::MatrixXd& S,
                                              const std::vector<EffectInfo>& effects, std::uint64_t mc_seed,
-                                             int mc_draws) {
+                                             int mc_draws, double alpha) {
     const Eigen::LLT<Eigen::MatrixXd> llt(sigma);
     if (llt.info() != Eigen::Success) throw std::runtime_error("score_candidates: the noise covariance is not positive definite");
     const Eigen::VectorXd z = llt.matrixL().solve(r);
@@ -179,6 +179,19 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
     }
     gsl_rng_free(rng);
     std::sort(min_p.begin(), min_p.end());
+    // Detection limits: p_adjusted < alpha where the candidate's own p is below the alpha-quantile of the
+    // smallest p under "no effect"; that p as a t (one- or two-sided), times the noise level, over |w~|
+    // (z grows by |w~| per unit gamma to first order).
+    const double p_crit = min_p[std::min(min_p.size() - 1, static_cast<std::size_t>(alpha * static_cast<double>(mc_draws)))];
+    for (Eigen::Index j = 0; j < m; ++j) {
+        CandidateScore& c = out[static_cast<std::size_t>(j)];
+        const double nwt = Wt.col(j).norm();
+        if (c.lm == 0 && c.z == 0) continue;  // absorbed: stays INFINITY
+        const bool one = effects[j].one_sided();
+        const double q = one ? p_crit : 0.5 * p_crit;
+        const double t_crit = dof > 0 ? gsl_cdf_tdist_Qinv(q, dof) : gsl_cdf_ugaussian_Qinv(q);
+        c.detection_limit = t_crit * std::sqrt(c.dispersion) / nwt;
+    }
     for (CandidateScore& c : out) {
         const auto below = std::upper_bound(min_p.begin(), min_p.end(), c.p) - min_p.begin();
         c.p_adjusted = std::min(1.0, (static_cast<double>(below) + 1.0) / (static_cast<double>(mc_draws) + 1.0));
@@ -196,6 +209,12 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
         ranked.back().rank = static_cast<int>(i) + 1;
     }
     return ranked;
+}
+
+bool detectable_in_bounds(const CandidateScore& c) {
+    const EffectInfo& e = effect_info(c.effect);
+    const double reach = e.one_sided() ? e.upper : std::max(std::abs(e.lower), std::abs(e.upper));
+    return std::isfinite(c.detection_limit) && c.detection_limit <= reach;
 }
 
 std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect) {

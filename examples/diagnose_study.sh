@@ -33,7 +33,7 @@ run_case() {  # name, effect args...
       --specimens 6 --first-seed 201 --noise 0.01 --noise-seed "${NOISE_SEED:-11}" \
       --bending-travel 0.003 --compression-deflection 0.3 "$@" -q
   local t0=$SECONDS
-  "$stalk" diagnose --config "$cfg" --measurements "$dir/data" --cov 0.2 --out "$dir/diagnosis" -q > "$dir/diagnose.log"
+  "$stalk" diagnose --config "$cfg" --measurements "$dir/data" --cov 0.2 --out "$dir/diagnosis" > "$dir/diagnose.log" 2>&1
   local dt=$((SECONDS - t0))
   /usr/bin/python3 - "$dir" "$name" "$dt" "$*" >> "$summary" <<'PY'
 import json, sys

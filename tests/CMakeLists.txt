@@ -28,11 +28,11 @@ foreach(src ${TEST_SOURCES})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT})
 endforeach()
 
-# test_diagnose_lab holds six end-to-end diagnoses (about 7 min on one core in all, more than every other
-# test together): two ctest entries of three cases each (Catch test specs; a comma is OR) so that `ctest -j2` runs
+# test_diagnose_lab holds seven end-to-end diagnoses (about 9 min on one core in all, more than every other
+# test together): two ctest entries of four and three cases (Catch test specs; a comma is OR) so that `ctest -j2` runs
 # them side by side instead of leaving one core idle behind it.
 add_test(NAME test_diagnose_lab_a COMMAND test_diagnose_lab
-  "hidden bond softening is found*,a hidden seating offset*,null data*")
+  "hidden bond softening is found*,a hidden seating offset*,null data*,seating and compliance hidden*")
 add_test(NAME test_diagnose_lab_b COMMAND test_diagnose_lab
   "hidden machine compliance*,two hidden effects*,the diagnosis is the same with 1 and 2 threads")
 set_tests_properties(test_diagnose_lab_a test_diagnose_lab_b PROPERTIES

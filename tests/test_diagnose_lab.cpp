@@ -127,6 +127,19 @@ TEST_CASE("two hidden effects (compliance and pith core) are both found", "[diag
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
 
+TEST_CASE("seating and compliance hidden together are both found (the other order)", "[diagnose][lab]") {
+    // Seating is found first and, fitted alone, takes part of the compliance (the example study: 1.35e-3 m
+    // for a true 6e-4 m); the second round's scores are then not significant against the inflated noise
+    // level, the remainder is, and the refit from the split start (seating halved, compliance doubled)
+    // finds both (DiagnoseOptions::continue_on_structure, DiagnosisRound::split_start).
+    const Diagnosis d = run(data_with({{"compliance", 5e-6}, {"seating", 6e-4}}, 14));
+    INFO(d.conclusion);
+    REQUIRE(d.found.size() == 2);
+    CHECK(std::find(d.found.begin(), d.found.end(), "compliance") != d.found.end());
+    CHECK(std::find(d.found.begin(), d.found.end(), "seating") != d.found.end());
+    CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
+}
+
 TEST_CASE("null data: no effect is claimed", "[diagnose][lab]") {
     const Diagnosis d = run(data_with({}, 13));
     INFO(d.conclusion);

@@ -462,3 +462,62 @@ TEST_CASE("an effect is confirmed only when BIC falls and the per-test error doe
     r.before.errors[2].error_se = 5.0;
     CHECK(r.before.geometric_error() == Approx(std::cbrt(0.3 * 0.4 * 5.0)).epsilon(1e-14));
 }
+
+TEST_CASE("an effect hidden at its detection limit is detected about half the time", "[diagnose]") {
+    // Linear model y = J beta + gamma S_0 + e, e ~ N(0, I), three candidates. The detection limit of
+    // candidate 0 is read from a null draw; hidden at that size, the family-wise test (p_adjusted <
+    // alpha) must reject in about half of the draws: the expected score sits on the critical value.
+    // Independent of the limit's formula: the rejection rate is counted. Estimated dispersion (dof
+    // 95) and a t against a normal z move the exact rate a little below 1/2 (the score's mean is
+    // on the critical value, its spread slightly above 1): 400 draws, binomial sd 0.025; bounds 0.38..0.60.
+    const int n = 100, reps = 400;
+    Eigen::MatrixXd J(n, 2), S(n, 3);
+    for (int i = 0; i < n; ++i) {
+        const double x = (i + 0.5) / n;
+        J(i, 0) = 1;
+        J(i, 1) = x;
+        S(i, 0) = std::sin(2 * M_PI * x);   // compliance
+        S(i, 1) = x * x;                    // seating (partly absorbed by J)
+        S(i, 2) = std::cos(5 * M_PI * x);   // tool_friction, two-sided
+    }
+    const std::vector<EffectInfo> eff{effect_info("compliance"), effect_info("seating"), effect_info("tool_friction")};
+    const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n, n);
+    gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+    gsl_rng_set(rng, 21);
+    auto draw = [&](double gamma, std::uint64_t seed) {
+        Eigen::VectorXd y = J * Eigen::Vector2d(1.0, 0.5) + gamma * S.col(0);
+        for (int i = 0; i < n; ++i) y(i) += gsl_ran_gaussian(rng, 1);
+        const Eigen::VectorXd beta = J.colPivHouseholderQr().solve(y);
+        return score_candidates(I, y - J * beta, J, S, eff, seed, 2000, 0.05);
+    };
+    // the limit scales with the noise level estimated in each draw (sd sqrt(2/95) = 15 % in the
+    // dispersion): its mean over 50 null draws (sd of the mean 1 %)
+    double limit = 0;
+    for (int r = 0; r < 50; ++r)
+        for (const CandidateScore& c : draw(0.0, 1 + r))
+            if (c.effect == "compliance") limit += c.detection_limit / 50;
+    REQUIRE(std::isfinite(limit));
+    REQUIRE(limit > 0);
+    // the limit in closed form for this design: |w~| = |S_0 - P_J S_0| (Sigma = I), t_crit between the
+    // one-sided Bonferroni-free quantile (1.66) and the Bonferroni one for 3 tests (2.15) at dof 95
+    const Eigen::VectorXd w = S.col(0) - J * J.colPivHouseholderQr().solve(S.col(0));
+    CHECK(limit * w.norm() > 1.5);
+    CHECK(limit * w.norm() < 2.6);
+    int found = 0;
+    for (int r = 0; r < reps; ++r) {
+        for (const CandidateScore& c : draw(limit, 100 + r))
+            if (c.effect == "compliance" && c.p_adjusted < 0.05) ++found;
+    }
+    const double rate = static_cast<double>(found) / reps;
+    CHECK(rate > 0.38);
+    CHECK(rate < 0.60);
+    // an absorbed signature has no limit, and none is inside bounds
+    Eigen::MatrixXd S2 = S;
+    S2.col(1) = J.col(1);
+    for (const CandidateScore& c : score_candidates(I, Eigen::VectorXd::Ones(n), J, S2, eff, 1, 500))
+        if (c.effect == "seating") {
+            CHECK(!std::isfinite(c.detection_limit));
+            CHECK(!detectable_in_bounds(c));
+        }
+    gsl_rng_free(rng);
+}
