@@ -5,6 +5,27 @@
 
 namespace stalk {
 
+nlohmann::json to_json(const DiagnoseOptions& o) {
+    return {{"seeds", o.seeds},
+            {"noise_members", o.noise_members},
+            {"noise_base_seed", o.noise_base_seed},
+            {"alpha", o.alpha},
+            {"candidates", o.candidates},
+            {"max_effects", o.max_effects},
+            {"refit_iterations", o.refit_iterations},
+            {"theta_step", o.theta_step},
+            {"polish", o.polish},
+            {"polish_tolerance", o.polish_tolerance},
+            {"continue_on_structure", o.continue_on_structure},
+            {"profile_points", o.profile_points},
+            {"profile_candidates", o.profile_candidates},
+            {"profile_expand", o.profile_expand},
+            {"noise_floor", o.noise_floor},
+            {"mc_draws", o.mc_draws},
+            {"mc_seed", o.mc_seed}};
+}
+
+
 namespace {
 nlohmann::json state_json(const FitState& s, const std::vector<std::string>& theta_names) {
     nlohmann::json th = nlohmann::json::object();

@@ -1,5 +1,6 @@
 // The statistics of the residual loop: shrunk seed covariance, noise covariance, projected quasi-
-// score tests with the family-wise adjustment (calib/diagnose.h).
+// score tests with the family-wise adjustment and detection limits, and the decision rules (polish,
+// per-test errors, confirmation of a refit) (calib/diagnose.h).
 #include "calib/diagnose.h"
 
 #include <gsl/gsl_cdf.h>
@@ -241,6 +242,60 @@ std::string look_alike_note(const std::string& chosen, const std::vector<std::pa
         s << (i ? ", " : " ") << look_alikes[i].first << " (signature correlation " << look_alikes[i].second << ")";
     s << ": an effect of this group is present; which one rests on the model's form";
     return s.str();
+}
+
+bool keep_polish(const FitState& calibrated, const FitState& polished, double tolerance) {
+    return polished.geometric_error() <= tolerance * calibrated.geometric_error();
+}
+
+double FitState::total_error() const {
+    double s = 0;
+    for (const TestError& e : errors) s += e.error * e.error;
+    return errors.empty() ? 0.0 : std::sqrt(s / static_cast<double>(errors.size()));
+}
+
+double FitState::geometric_error(const std::string& acts_on) const {
+    double s = 0;
+    int n = 0;
+    // an error counts at no less than its own standard error: below it, "closer" is seed noise (a
+    // cutting z of 0.01 would otherwise veto any later refit)
+    for (const TestError& e : errors)
+        if (acts_on.empty() || acts_on.find(e.test) != std::string::npos) {
+            s += std::log(std::max({e.error, e.error_se, 1e-12}));
+            ++n;
+        }
+    return n == 0 ? 0.0 : std::exp(s / n);
+}
+
+void confirm(DiagnosisRound& r, double alpha) {
+    r.delta_bic = r.after.bic - r.before.bic;
+    r.delta_aic = r.after.aic - r.before.aic;
+    // The geometric mean of the per-test errors must not rise: each test counts once and in relative
+    // terms. The errors mix NRMSE (about 0.1) and the cutting z (about 1-5): an RMS over them (the
+    // rule before) was the cutting row's verdict alone and vetoed a refit that brought both curves
+    // 2-4x closer to the data; counting tests that improve vetoed one that brought the cutting work
+    // 3x closer for a 6 % and 20 % loss on the curves.
+    //
+    // Over the tests the chosen effect acts on (EffectInfo::acts_on; all tests when none is named): a
+    // test it does not act on changes only through the refitted strengths, and with a second effect
+    // still missing that change can go either way (two hidden effects, compliance and pith: compliance
+    // brought bending and compression 2.5x closer while the strengths, compensating the missing pith,
+    // moved the cutting work from 0.04 to 7.7 sd; the pith, found next, brought it back). The report
+    // shows every test before and after.
+    const std::string acts_on = r.chosen.empty() ? std::string() : effect_info(r.chosen).acts_on;
+    r.error_improved = r.after.geometric_error(acts_on) <= r.before.geometric_error(acts_on);
+    // The fitted size must be resolved: |gamma| / se beyond the normal quantile of alpha (one-sided when
+    // only gamma > 0 is physical), the Wald form of the score test that chose it. A refit can lower BIC
+    // by fitting the fixed seed noise of the common seeds with a size it cannot resolve (session 6: a
+    // second round added softening 0.38 +- 0.29 after compliance had brought chi2 to 19 over 31 rows).
+    r.size_resolved = true;
+    if (!r.chosen.empty() && !r.after.gamma.empty()) {
+        const double g = r.after.gamma.back(), se = r.after.gamma_se.back();
+        const bool one = effect_info(r.chosen).one_sided();
+        const double zq = gsl_cdf_ugaussian_Qinv(one ? alpha : 0.5 * alpha);
+        r.size_resolved = se > 0 ? (one ? g : std::abs(g)) > zq * se : g != 0;
+    }
+    r.confirmed = r.delta_bic < 0 && r.error_improved && r.size_resolved;
 }
 
 }  // namespace stalk
