@@ -32,9 +32,9 @@ endforeach()
 # test together): two ctest entries of four and three cases (Catch test specs; a comma is OR) so that `ctest -j2` runs
 # them side by side instead of leaving one core idle behind it.
 add_test(NAME test_diagnose_lab_a COMMAND test_diagnose_lab
-  "hidden bond softening is found*,a hidden seating offset*,null data*,seating and compliance hidden*")
+  "hidden bond softening is found*,null data*,seating and compliance hidden*,the diagnosis is the same with 1 and 2 threads")
 add_test(NAME test_diagnose_lab_b COMMAND test_diagnose_lab
-  "hidden machine compliance*,two hidden effects*,the diagnosis is the same with 1 and 2 threads")
+  "hidden machine compliance*,a hidden seating offset*,two hidden effects*")
 set_tests_properties(test_diagnose_lab_a test_diagnose_lab_b PROPERTIES
   ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT})
 
