@@ -43,6 +43,14 @@ void render_plot(const fs::path& dir, const Plot& plot) {
 
 namespace {
 
+std::string fmt_g(double v) {
+    std::ostringstream o;
+    o.precision(3);
+    o << v;
+    return o.str();
+}
+
+
 json read_json(const fs::path& f) {
     std::ifstream in(f);
     if (!in) throw std::runtime_error("cannot read " + f.string());
@@ -271,7 +279,7 @@ int cmd_report(const ReportArgs& a) {
         int round = 0;
         for (const json& r : d.at("rounds")) {
             md << "Round " << ++round << (r.at("chosen").get<std::string>().empty() ? ": nothing significant" : ": chose " + r.at("chosen").get<std::string>())
-               << (r.value("structure_driven", false) ? " (no score significant; the remainder, p " + std::to_string(r.at("remainder_p").get<double>()) + ", was)" : std::string())
+               << (r.value("structure_driven", false) ? " (no score significant; the remainder was, p " + fmt_g(r.at("remainder_p").get<double>()) + ")" : std::string())
                << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed | detectable from | profile: best size, chi2 removed |\n|---|---|---|---|---|---|---|---|\n";
             for (const json& c : r.at("candidates")) {
                 md << "| " << c.at("rank").get<int>() << " | " << c.at("effect").get<std::string>() << " | " << c.at("score_t").get<double>()
