@@ -246,14 +246,12 @@ void BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
     team_broken_[static_cast<std::size_t>(part.tid)].broken =
         evaluate_bond_blocks(args_, part.begin(n_blocks), part.end(n_blocks));
     barrier.wait(nt, part.tid);
-    {
-        if (part.tid == 0) {
-            const std::uint64_t t0 = team_ticks();
-            softened_broken_ = soften();
-            barrier.exclude(0, team_ticks() - t0);
-        }
-        barrier.wait(nt, part.tid);
+    if (part.tid == 0) {
+        const std::uint64_t t0 = team_ticks();
+        softened_broken_ = soften();
+        barrier.exclude(0, team_ticks() - t0);
     }
+    barrier.wait(nt, part.tid);
     gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), part.begin(n), part.end(n), f, t);
 }
 
