@@ -51,9 +51,11 @@ Simulation make_tube(double length_factor, std::uint64_t seed) {
     return sim;
 }
 
-void engine_case(const std::string& name, double factor, int threads, int steps, bool step_loop, int repeat) {
+void engine_case(const std::string& name, double factor, int threads, int steps, bool step_loop, int repeat,
+                 bool balance) {
     omp_set_num_threads(threads);
     Simulation sim = make_tube(factor, 7);
+    sim.options.balance_threads = balance;
     auto advance = [&](int k) {
         if (step_loop) {
             for (int i = 0; i < k; ++i) sim.step();  // a parallel region per step
@@ -141,6 +143,9 @@ int main(int argc, char** argv) {
     app.add_flag("--step-loop", step_loop,
                  "engine cases: call Simulation::step() per step (a parallel region each) instead of one "
                  "Simulation::run() over all steps");
+    bool no_balance = false;
+    app.add_flag("--no-balance", no_balance,
+                 "engine cases: keep equal thread shares (Simulation options.balance_threads off)");
     app.add_option("--threads", thread_counts, "OpenMP thread counts to run (default 1 2)");
     std::string isa;
     app.add_option("--kernel", isa, "force the bond/particle kernel variant (portable, avx2_fma, avx512; default: best)")
@@ -160,9 +165,9 @@ int main(int argc, char** argv) {
         return only.empty() || std::find(only.begin(), only.end(), c) != only.end();
     };
     for (int threads : thread_counts) {
-        if (wanted("tube")) engine_case("tube", 1, threads, steps, step_loop, repeat);
-        if (wanted("tube4")) engine_case("tube4", 4, threads, std::max(1, steps / 4), step_loop, repeat);
-        if (wanted("tube16")) engine_case("tube16", 16, threads, std::max(1, steps / 16), step_loop, repeat);
+        if (wanted("tube")) engine_case("tube", 1, threads, steps, step_loop, repeat, !no_balance);
+        if (wanted("tube4")) engine_case("tube4", 4, threads, std::max(1, steps / 4), step_loop, repeat, !no_balance);
+        if (wanted("tube16")) engine_case("tube16", 16, threads, std::max(1, steps / 16), step_loop, repeat, !no_balance);
         for (const char* test : {"bending", "compression", "cutting"})
             if (wanted(test)) lab_case(test, threads, repeat);
     }

@@ -278,12 +278,24 @@ void gather_bond_records(const double* rec, const std::uint32_t* offset, const s
 
 void gather_bond_records_listed(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries,
                                 const std::uint32_t* particles, std::size_t count, const std::uint32_t* first_block,
-                                std::size_t block_begin, bool spanning, double* f, double* t) {
+                                std::size_t block_begin, std::size_t p_begin, std::size_t p_end, double* f, double* t) {
 #ifdef STALK_HAVE_X86_VARIANTS
     if (current_isa() != BondKernelIsa::Portable)
-        return avx2::gather_listed(rec, offset, entries, particles, count, first_block, block_begin, spanning, f, t);
+        return avx2::gather_listed(rec, offset, entries, particles, count, first_block, block_begin, p_begin, p_end, f,
+                                   t);
 #endif
-    portable::gather_listed(rec, offset, entries, particles, count, first_block, block_begin, spanning, f, t);
+    portable::gather_listed(rec, offset, entries, particles, count, first_block, block_begin, p_begin, p_end, f, t);
+}
+
+void gather_bond_records_rest(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries,
+                              const std::uint32_t* first_block, const std::uint32_t* last_block, std::size_t block_begin,
+                              std::size_t block_end, std::size_t p_begin, std::size_t p_end, double* f, double* t) {
+#ifdef STALK_HAVE_X86_VARIANTS
+    if (current_isa() != BondKernelIsa::Portable)
+        return avx2::gather_rest(rec, offset, entries, first_block, last_block, block_begin, block_end, p_begin, p_end,
+                                 f, t);
+#endif
+    portable::gather_rest(rec, offset, entries, first_block, last_block, block_begin, block_end, p_begin, p_end, f, t);
 }
 
 BondKernelIsa bond_kernel_isa() { return current_isa(); }

@@ -99,13 +99,20 @@ std::size_t evaluate_bond_blocks(const BondKernelArgs& a, std::size_t block_begi
 void gather_bond_records(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries, std::size_t p0,
                          std::size_t p1, double* f, double* t);
 
-/// gather_bond_records for the particles particles[0 .. count) (in that order), restricted by the first
-/// kernel block each particle's records come from: with spanning false those whose first block is at or
-/// after block_begin, with spanning true those before it. The loads of one particle are summed exactly as
-/// gather_bond_records sums them, so which call gathers a particle never changes its result.
+/// gather_bond_records for those of the particles particles[0 .. count) (in that order) that lie in
+/// [p_begin, p_end) and whose records all come from kernel blocks at or after block_begin (first_block:
+/// per particle, the first block its records come from). The loads of one particle are summed exactly
+/// as gather_bond_records sums them, so which call gathers a particle never changes its result.
 void gather_bond_records_listed(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries,
                                 const std::uint32_t* particles, std::size_t count, const std::uint32_t* first_block,
-                                std::size_t block_begin, bool spanning, double* f, double* t);
+                                std::size_t block_begin, std::size_t p_begin, std::size_t p_end, double* f, double* t);
+
+/// gather_bond_records for the particles of [p_begin, p_end) with records of which some come from
+/// outside the blocks [block_begin, block_end) (first_block, last_block: per particle, the first and
+/// last block its records come from): what gather_bond_records_listed left for after the barrier.
+void gather_bond_records_rest(const double* rec, const std::uint32_t* offset, const std::uint32_t* entries,
+                              const std::uint32_t* first_block, const std::uint32_t* last_block, std::size_t block_begin,
+                              std::size_t block_end, std::size_t p_begin, std::size_t p_end, double* f, double* t);
 
 /// Instruction-set variant of the kernel.
 enum class BondKernelIsa { Portable, Avx2Fma, Avx512 };

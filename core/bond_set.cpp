@@ -143,7 +143,8 @@ void BondSet::pack(std::size_t n) {
     }
     // the order of the fused gather (team_apply): by last block, counting sort
     const std::size_t n_blocks = n_slots_ / kBondBlock;
-    std::vector<std::uint32_t> last_block(n, 0);
+    std::vector<std::uint32_t>& last_block = last_block_;
+    last_block.assign(n, 0);
     first_block_.assign(n, 0);
     ready_.assign(n_blocks + 2, 0);
     for (std::size_t p = 0; p < n; ++p) {
@@ -161,6 +162,12 @@ void BondSet::pack(std::size_t n) {
     for (std::size_t p = 0; p < n; ++p)
         if (adj_offset_[p] != adj_offset_[p + 1]) gather_order_[ready_[last_block[p] + 1]++] = static_cast<std::uint32_t>(p);
     ready_.pop_back();  // now ready_[b] = particles whose last block is < b, b = 0 .. n_blocks
+    // block_cut_[q]: the first block with records of a particle >= q (non-decreasing in q; n_blocks at q = n)
+    block_cut_.assign(n + 1, static_cast<std::uint32_t>(n_blocks));
+    block_cut_[0] = 0;
+    for (std::size_t q = n; q-- > 1;)
+        block_cut_[q] = adj_offset_[q] != adj_offset_[q + 1] ? std::min(block_cut_[q + 1], first_block_[q])
+                                                             : block_cut_[q + 1];
     packed_intact_ = intact;
     packed_particles_ = n;
     packed_bonds_ = nb;
@@ -177,12 +184,15 @@ std::size_t BondSet::apply(ParticleState& s, double t) {
 #ifdef _OPENMP
     if (nt > 1 && n_active_ > 0) {
 #pragma omp parallel num_threads(nt)
-        team_apply(s, TeamPart{omp_get_thread_num(), omp_get_num_threads(), nullptr}, barrier);
+    {
+        const TeamPart part{omp_get_thread_num(), omp_get_num_threads(), nullptr};
+        (void)team_apply(s, part, barrier, part.begin(s.size()), part.end(s.size()));
+    }
     } else
 #endif
     {
         // one thread: no parallel region at all (entering one costs microseconds even for a team of one)
-        team_apply(s, TeamPart{}, barrier);
+        (void)team_apply(s, TeamPart{}, barrier, 0, s.size());
     }
     return end_apply(s, t);
 }
@@ -211,40 +221,48 @@ void BondSet::begin_apply(const ParticleState& s, int team_size) {
     a.outer_fibre = criterion == TensionCriterion::OuterFibre;
 }
 
-void BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& barrier) {
-    if (n_active_ == 0) return;
+bool BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& barrier, std::size_t p_begin,
+                         std::size_t p_end, const std::function<void()>& before_barrier) {
+    if (n_active_ == 0) {
+        if (before_barrier) before_barrier();
+        return false;
+    }
     const std::size_t n = s.size();
     const unsigned nt = static_cast<unsigned>(part.nt);
     const std::size_t n_blocks = n_slots_ / kBondBlock;
-    const std::size_t b0 = part.begin(n_blocks), b1 = part.end(n_blocks);
     double* f = s.f.data()->data();
     double* t = s.t.data()->data();
     if (!softening_) {
+        // the blocks cut where the particles are: a thread evaluates the bonds of the particles it
+        // gathers and integrates (bonds in particle order), so few records cross to another thread
+        const std::size_t b0 = block_cut_[p_begin], b1 = block_cut_[p_end];
         // 1. evaluate this thread's blocks (independent of every other block) a tile at a time, and
-        // after each tile gather the particles whose records all lie in this thread's blocks evaluated
-        // so far, while those records are in cache; 2. after the barrier, the particles whose records
-        // start in an earlier thread's blocks and end in this thread's
+        // after each tile gather the particles of [p_begin, p_end) whose records all lie in this
+        // thread's blocks evaluated so far, while those records are in cache; 2. after the barrier,
+        // the particles of [p_begin, p_end) with records from other threads' blocks
         constexpr std::size_t kTile = 16;  // blocks: 128 bonds, 16 KiB of records
         std::size_t broken = 0, g = ready_[b0];
         for (std::size_t tb = b0; tb < b1; tb += kTile) {
             const std::size_t te = std::min(b1, tb + kTile);
             broken += evaluate_bond_blocks(args_, tb, te);
             gather_bond_records_listed(rec_.data(), adj_offset_.data(), adj_slot_.data(), gather_order_.data() + g,
-                                       ready_[te] - g, first_block_.data(), b0, false, f, t);
+                                       ready_[te] - g, first_block_.data(), b0, p_begin, p_end, f, t);
             g = ready_[te];
         }
         team_broken_[static_cast<std::size_t>(part.tid)].broken = broken;
+        if (before_barrier) before_barrier();
         barrier.wait(nt, part.tid);
-        if (b0 > 0)
-            gather_bond_records_listed(rec_.data(), adj_offset_.data(), adj_slot_.data(),
-                                       gather_order_.data() + ready_[b0], ready_[b1] - ready_[b0], first_block_.data(),
-                                       b0, true, f, t);
-        return;
+        if (b0 > 0 || b1 < n_blocks)  // (a lone thread has gathered every particle in its tiles)
+            gather_bond_records_rest(rec_.data(), adj_offset_.data(), adj_slot_.data(), first_block_.data(),
+                                     last_block_.data(), b0, b1, p_begin, p_end, f, t);
+        return true;
     }
+    const std::size_t b0 = part.begin(n_blocks), b1 = part.end(n_blocks);
     // with softening: every block's outputs first, then the damage pass (serial, bond order), then the
     // gather per particle in CSR order (deterministic whatever the thread count)
     team_broken_[static_cast<std::size_t>(part.tid)].broken =
         evaluate_bond_blocks(args_, part.begin(n_blocks), part.end(n_blocks));
+    if (before_barrier) before_barrier();
     barrier.wait(nt, part.tid);
     if (part.tid == 0) {
         const std::uint64_t t0 = team_ticks();
@@ -252,7 +270,17 @@ void BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
         barrier.exclude(0, team_ticks() - t0);
     }
     barrier.wait(nt, part.tid);
-    gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), part.begin(n), part.end(n), f, t);
+    gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), p_begin, p_end, f, t);
+    (void)n;
+    return true;
+}
+
+bool BondSet::failures_pending() const {
+    if (n_active_ == 0) return false;
+    if (softening_ || !special_slots_.empty()) return true;
+    for (const TeamCount& c : team_broken_)
+        if (c.broken > 0) return true;
+    return false;
 }
 
 std::size_t BondSet::end_apply(const ParticleState& s, double t) {

@@ -14,6 +14,7 @@
 #include "core/timoshenko_bond.h"
 
 #include <cstdint>
+#include <functional>
 #include <new>
 #include <unordered_map>
 #include <utility>
@@ -81,11 +82,20 @@ struct BondSet {
     /// (Simulation::step): begin_apply() serially, before the region (packs; team_size: the most
     /// threads the region may have); team_apply() by every thread of the team (the kernel blocks of
     /// its part, a barrier, the softening pass by thread 0 and a barrier when any bond softens, then
-    /// the gather of the particles of its part: no barrier at the end); end_apply() once, by one thread, after
-    /// that thread's team_apply (it touches no particle load, so it may overlap the other threads'
-    /// gathers): strengths <= 0, failures recorded in bond order. Returns what apply() returns.
+    /// the gather of the particles [p_begin, p_end): no barrier at the end; before_barrier (may be empty) runs
+    /// after the thread's kernel blocks, before the barrier (also when no bond is intact); the ranges of the team must
+    /// partition the particles; returns whether the team met at a barrier, false when no bond is
+    /// intact); end_apply() once, by one thread, after that thread's team_apply (it touches no particle
+    /// load, so it may overlap the other threads' gathers): strengths <= 0, failures recorded in bond
+    /// order. Returns what apply() returns.
     void begin_apply(const ParticleState& s, int team_size);
-    void team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& barrier);
+    bool team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& barrier, std::size_t p_begin,
+                    std::size_t p_end, const std::function<void()>& before_barrier = {});
+    /// After the barrier of team_apply (every thread gets the same answer): whether end_apply() will have
+    /// anything to do beyond adding up, i.e. bonds broke in the kernel, strengths <= 0 are to be fixed
+    /// up, or the softening pass ran. When false, end_apply() reads no particle state and changes
+    /// nothing the particle loops read, so the other threads need not wait for it.
+    bool failures_pending() const;
     std::size_t end_apply(const ParticleState& s, double t);
 
     /// Sum of strain energies and damping powers of intact bonds (from the last apply) [J], [W].
@@ -145,7 +155,8 @@ struct BondSet {
     // Fused evaluation and gather (no softening): the particles with bonds ordered by the last kernel
     // block their records come from (ties by index); ready_[b] counts those whose last block is < b, so a
     // thread that has evaluated blocks up to b can gather them while their records are still in cache.
-    std::vector<std::uint32_t> gather_order_, ready_, first_block_;
+    std::vector<std::uint32_t> gather_order_, ready_, first_block_, last_block_;
+    std::vector<std::uint32_t> block_cut_;  // per particle q (and n): where a thread starting at q starts its blocks
     std::unordered_map<std::uint32_t, BondLoads> failed_loads_;  // loads at failure of bonds broken in apply
     mutable std::vector<std::pair<std::uint32_t, std::uint32_t>> sorted_pairs_;  // cache for bonded()
     mutable bool pairs_dirty_ = true;

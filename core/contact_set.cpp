@@ -12,6 +12,7 @@ void ContactSet::setup(const ParticleState& s, const ContactMaterial& particle_m
     material_ = particle_material;
     list_ = std::make_unique<NeighbourList>(skin);
     force_rebuild_ = true;
+    moved_valid_ = false;
     tool_pairs_.clear();
     double r_min = INFINITY;
     for (double r : s.radius) r_min = std::min(r_min, r);
@@ -79,6 +80,7 @@ void ContactSet::rebuild(const ParticleState& s, const BondSet& bonds) {
     list_->build(s, [&bonds](std::uint32_t i, std::uint32_t j) { return bonds.bonded(i, j); });
     const auto& pairs = list_->pairs();
     carry_over(old_pairs, old_springs, pairs, springs_, Vec3(Vec3::Zero()));
+    springs_next_.resize(springs_.size());
     pair_params_.resize(pairs.size());
     for (std::size_t k = 0; k < pairs.size(); ++k) {
         const auto [i, j] = pairs[k];
@@ -107,7 +109,19 @@ void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool 
     n_chunks_ = (n_ + kParticleChunk - 1) / kParticleChunk;
     particles_ = particles && list_ != nullptr;
     stale_ = particles_ && (force_rebuild_ || list_->stale(s));
-    moved_.assign(n_chunks_, 0);
+    if (particles_ && !stale_) {
+        // the check of the previous step (made after its integration, chunk by chunk) if it is known
+        // to be of the current positions; else made here
+        if (!moved_valid_ || moved_.size() != n_chunks_) {
+            moved_.assign(n_chunks_, Moved{});
+            for (std::size_t c = 0; c < n_chunks_; ++c)
+                moved_[c].moved = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
+        }
+        for (std::size_t c = 0; c < n_chunks_ && !stale_; ++c) stale_ = moved_[c].moved != 0;
+    }
+    if (moved_.size() != n_chunks_) moved_.assign(n_chunks_, Moved{});  // chunk_moved() writes every chunk
+    moved_valid_ = false;
+    early_ = particles_ && !stale_;
     rebuild_error_ = nullptr;
     if (rolling_.size() != n_) rolling_.assign(n_, Vec3::Zero());
     const double inf = std::numeric_limits<double>::infinity();
@@ -141,51 +155,33 @@ void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool 
     }
 }
 
-void ContactSet::team_moved(const ParticleState& s, const TeamPart& part) {
-    if (!particles_ || stale_) return;
-    // needs_rebuild() split over the particle chunks: the same contiguous ranges the thread integrates,
-    // so no thread reads positions another one is about to write
-    for (std::size_t c = part.begin(n_chunks_); c < part.end(n_chunks_); ++c)
-        moved_[c] = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
+void ContactSet::chunk_moved(const ParticleState& s, std::size_t c) {
+    if (!particles_ || list_->stale(s)) return;
+    moved_[c].moved = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
 }
 
-bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double dt, const TeamPart& part,
-                            TeamBarrier& barrier) {
-    const int tid = part.tid, nt = part.nt;
-    if (!particles_) return true;
-    const std::size_t ut = static_cast<std::size_t>(tid), unt = static_cast<std::size_t>(nt);
-    bool rebuild_now = stale_;  // team_moved() and a barrier came before
-    for (std::size_t c = 0; c < n_chunks_ && !rebuild_now; ++c) rebuild_now = moved_[c] != 0;
-    if (rebuild_now) {  // every thread took the same decision
-        if (tid == 0) {
-            const std::uint64_t t0 = team_ticks();
-            try {
-                rebuild(s, bonds);
-            } catch (...) {
-                rebuild_error_ = std::current_exception();
-            }
-            barrier.exclude(0, team_ticks() - t0);
-        }
-        barrier.wait(static_cast<unsigned>(nt), tid);
-        if (rebuild_error_) return false;
-    }
+void ContactSet::team_evaluate(const ParticleState& s, double dt, const TeamPart& part) {
     const auto& pairs = list_->pairs();
     const std::size_t np = pairs.size();
     const std::size_t n_pair_chunks = pair_partials_.size();
-    for (std::size_t pc = ut; pc < n_pair_chunks; pc += unt) {  // interleaved: contacts cluster in space
+    // contiguous ranges at the team's cuts: the pairs are sorted by (i, j), so a thread mostly evaluates
+    // the pairs of the particles it gathers and integrates itself (their results stay in its cache)
+    for (std::size_t pc = part.begin(n_pair_chunks); pc < part.end(n_pair_chunks); ++pc) {
         Partial sum;
         const std::size_t k1 = std::min(np, (pc + 1) * kPairChunk);
         for (std::size_t k = pc * kPairChunk; k < k1; ++k) {
             const auto [i, j] = pairs[k];
             PairResult& r = results_[k];
+            Vec3& spring = springs_next_[k];  // from springs_ (the step's start): evaluating again is harmless
             const Vec3 d = s.x[i] - s.x[j];
             const double dist = d.norm();
             const double overlap = s.radius[i] + s.radius[j] - dist;
             if (overlap <= 0 || dist <= 0) {
-                springs_[k].setZero();
+                spring.setZero();
                 r.active = 0;
                 continue;
             }
+            spring = springs_[k];
             ContactInput in;
             in.overlap = overlap;
             in.normal = d / dist;
@@ -194,7 +190,7 @@ bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double
             in.v_rel = (s.v[i] + s.w[i].cross(arm_i)) - (s.v[j] + s.w[j].cross(arm_j));
             in.w_rel = s.w[i] - s.w[j];
             in.dt = dt;
-            const ContactOutput o = hertz_mindlin(pair_params_[k], in, springs_[k]);
+            const ContactOutput o = hertz_mindlin(pair_params_[k], in, spring);
             r.f_i = o.force_on_i;
             r.t_i = arm_i.cross(o.force_on_i) + o.rolling_torque_on_i;
             r.t_j = arm_j.cross(-o.force_on_i) - o.rolling_torque_on_i;
@@ -210,8 +206,28 @@ bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double
         }
         pair_partials_[pc] = sum;
     }
+}
+
+bool ContactSet::team_pairs(const ParticleState& s, const BondSet& bonds, double dt, const TeamPart& part,
+                            TeamBarrier& barrier) {
+    const int tid = part.tid, nt = part.nt;
+    if (!particles_) return true;
+    if (stale_) {  // every thread took the same decision
+        if (tid == 0) {
+            const std::uint64_t t0 = team_ticks();
+            try {
+                rebuild(s, bonds);
+            } catch (...) {
+                rebuild_error_ = std::current_exception();
+            }
+            barrier.exclude(0, team_ticks() - t0);
+        }
+        barrier.wait(static_cast<unsigned>(nt), tid);
+        if (rebuild_error_) return false;
+    }
+    team_evaluate(s, dt, part);
     // every pair result is in place before any particle gathers (no pairs: nothing to wait for)
-    if (np > 0) barrier.wait(static_cast<unsigned>(nt), tid);
+    if (!list_->pairs().empty()) barrier.wait(static_cast<unsigned>(nt), tid);
     return true;
 }
 
@@ -312,6 +328,10 @@ void ContactSet::chunk_loads(ParticleState& s, std::vector<Tool>& tools, std::si
 
 ContactStats ContactSet::finish(std::vector<Tool>& tools, double dt) {
     if (rebuild_error_) std::rethrow_exception(rebuild_error_);
+    if (particles_) {
+        springs_.swap(springs_next_);  // every listed pair was evaluated in this step
+        moved_valid_ = true;           // every chunk checked after its integration (chunk_moved)
+    }
     ContactStats st;
     if (particles_)
         for (const Partial& q : pair_partials_) {

@@ -31,17 +31,25 @@ constexpr std::size_t kParticleChunk = 32;
 constexpr std::size_t kPairChunk = 64;
 
 /// The contact part of a step, in phases that the step's OpenMP region runs (Simulation::step):
-///   prepare()          serial: sizes the scratch, decides whether the neighbour list is stale;
-///   team_moved()       every thread of the team: the neighbour-list check of its particle chunks;
-///   team_pairs()       every thread of the team, after a barrier: rebuild by thread 0 when needed,
-///                      every listed pair evaluated into per-pair storage (barriers inside);
-///   chunk_loads()      per particle chunk: the pair loads gathered in a fixed order, then the tool
-///                      contacts of the chunk's particles, added to s.f / s.t; partial sums per chunk;
-///                      tool contacts are evaluated only for the chunk's particles that may touch the
-///                      tool (within a margin at the chunk's last list build; the list is rebuilt before
-///                      particle motion plus tool motion could use up the margin), which gives the
-///                      same contacts as testing every particle;
-///   finish()           serial: partial sums added in chunk order (tool force, torque, work; stats).
+///   prepare()          serial: sizes the scratch, decides whether the neighbour list is to be rebuilt
+///                      (stale, or some particle moved beyond skin/2: the check chunk_moved() made after
+///                      the previous step's integration, or a check here when that is not known to be of
+///                      the current positions: the first step of a run());
+///   team_evaluate()    every thread of the team, when no rebuild is due (pairs_early()): the listed pairs
+///                      of its pair chunks evaluated into per-pair storage, no barrier (it may run beside
+///                      the bonds: it reads positions and velocities only);
+///   team_pairs()       every thread of the team, when pairs_due() (a rebuild is due, or bonds broke in
+///                      this step, after a barrier): rebuild by thread 0, every listed pair evaluated
+///                      (barriers inside; the tangential springs start again from the step's start);
+///   chunk_loads()      per particle chunk, after a barrier that follows the pair evaluation: the pair
+///                      loads gathered in a fixed order, then the tool contacts of the chunk's particles,
+///                      added to s.f / s.t; partial sums per chunk; tool contacts are evaluated only for
+///                      the chunk's particles that may touch the tool (within a margin at the chunk's last
+///                      list build; the list is rebuilt before particle motion plus tool motion could use
+///                      up the margin), which gives the same contacts as testing every particle;
+///   chunk_moved()      per particle chunk, after its integration: the neighbour-list check for the next step;
+///   finish()           serial: partial sums added in chunk order (tool force, torque, work; stats); the
+///                      new tangential springs take over.
 /// Every sum runs over fixed chunks in a fixed order, so results do not depend on the thread count.
 class ContactSet {
    public:
@@ -56,15 +64,23 @@ class ContactSet {
 
     /// Serial, before the team phases. particles: particle-particle contacts on.
     void prepare(const ParticleState& s, std::vector<Tool>& tools, bool particles);
-    /// Every thread of a team, after prepare(): whether the particles of the chunks of its part moved
-    /// far enough to need a new neighbour list. A barrier must follow before team_pairs().
-    void team_moved(const ParticleState& s, const TeamPart& part);
-    /// Called by every thread of a team (a lone thread: no barriers), after
-    /// team_moved() and a barrier, before chunk_loads(); rebuilds the list (thread 0) if it is stale or
-    /// any chunk moved, evaluates the listed pairs; ends with a barrier when any pair is listed.
-    /// Returns false on every thread when the neighbour-list rebuild threw (finish() rethrows it).
+    /// After prepare(): the listed pairs may be evaluated now (team_evaluate), no rebuild being due.
+    bool pairs_early() const { return early_; }
+    /// Every thread of a team, when pairs_early(): evaluates the pairs of its pair chunks (no barrier).
+    void team_evaluate(const ParticleState& s, double dt, const TeamPart& part);
+    /// Whether team_pairs() must run in this step: particle contacts on and either not evaluated early
+    /// or invalidated since (read it after a barrier that follows the last invalidate()).
+    bool pairs_due() const { return particles_ && (!early_ || stale_); }
+    /// Called by every thread of a team (a lone thread: no barriers) when pairs_due(), after a barrier,
+    /// before chunk_loads(); rebuilds the list (thread 0) if it is due, evaluates the listed pairs; ends
+    /// with a barrier when any pair is listed. Returns false on every thread when the neighbour-list
+    /// rebuild threw (finish() rethrows it).
     bool team_pairs(const ParticleState& s, const BondSet& bonds, double dt, const TeamPart& part,
                     TeamBarrier& barrier);
+    /// The neighbour-list check of chunk c, after its particles were integrated (for the next prepare()).
+    void chunk_moved(const ParticleState& s, std::size_t c);
+    /// The positions may have changed since the last step: the next prepare() checks them itself.
+    void forget_moved() { moved_valid_ = false; }
     /// Loads on particles [c kParticleChunk, ...) of chunk c: adds to s.f / s.t, sets the rolling torques.
     void chunk_loads(ParticleState& s, std::vector<Tool>& tools, std::size_t c, double t, double dt);
     /// Serial, after every chunk: sets tool.force / torque, adds tool work; returns the stats.
@@ -84,10 +100,15 @@ class ContactSet {
     bool particles_ = false;  // particle-particle contacts this step
     bool stale_ = false;      // the list must be rebuilt whatever the particles did
     std::size_t n_ = 0, n_chunks_ = 0;
-    std::vector<std::uint8_t> moved_;  // per particle chunk: some particle moved beyond skin/2
+    bool early_ = false;      // pairs evaluated beside the bonds (no rebuild due at prepare())
+    struct alignas(64) Moved {  // a cache line each: the chunks of two threads share none
+        std::uint8_t moved = 0;
+    };
+    std::vector<Moved> moved_;  // per particle chunk: some particle moved beyond skin/2
+    bool moved_valid_ = false;         // moved_ was checked after the last step's integration
     std::exception_ptr rebuild_error_;
     std::vector<ContactPair> pair_params_;
-    std::vector<Vec3> springs_;
+    std::vector<Vec3> springs_, springs_next_;  // tangential springs at the step's start, after it
     struct PairResult {
         Vec3 f_i, t_i, t_j, roll_i;
         double energy, damping, friction;

@@ -165,6 +165,7 @@ std::size_t Simulation::run(std::size_t max_steps, const std::function<bool()>& 
     const int team = planned_team();
     std::size_t done = 0;
     scan_external_loads();
+    contacts_.forget_moved();  // the caller may have moved particles since the last step
     if (team <= 1) {
         while (done < max_steps) {
             step_serial();
@@ -175,33 +176,20 @@ std::size_t Simulation::run(std::size_t max_steps, const std::function<bool()>& 
     }
 #ifdef _OPENMP
     // One parallel region for all the steps: thread 0 runs the serial parts (the end of a step,
-    // after_step, the start of the next) while the others wait at a spin barrier. Entering a region
-    // costs about 3 us on the development machine, an OpenMP barrier 1.4 us, against 30 us for a step
-    // of the 828-sphere tube on one core: the phases are separated by spin barriers. The arithmetic
-    // and its order are those of one thread, so the results are bitwise the same.
+    // after_step, the start of the next) while the others wait at a spin barrier (one crossing:
+    // TeamBarrier::serial). Entering a region costs about 3 us on the development machine, an OpenMP
+    // barrier 1.4 us, against 30 us for a step of the 828-sphere tube on one core: the phases are
+    // separated by spin barriers. The arithmetic and its order are those of one thread, so the results
+    // are bitwise the same.
     std::exception_ptr error;
-    bool more = false, stop = false;
+    bool more = false, stop = false, stepped = false;
 #pragma omp parallel num_threads(team)
     {
         const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
         const unsigned unt = static_cast<unsigned>(nt);
-        while (true) {
-            if (tid == 0) {
-                more = !error && !stop && done < max_steps;
-                if (more) {
-                    try {
-                        step_begin(nt);
-                    } catch (...) {
-                        error = std::current_exception();
-                        more = false;
-                    }
-                }
-            }
-            barrier_.wait(unt, tid);
-            if (!more) break;  // `more` is written again only after the barriers of step_phases
-            step_phases(tid, nt, error);
-            barrier_.wait(unt, tid);
-            if (tid == 0 && !error) {
+        // thread 0, while the others wait: the end of a step, after_step, the start of the next
+        auto between_steps = [&]() {
+            if (stepped && !error) {
                 try {
                     balance_team(nt);
                     step_end();
@@ -211,6 +199,21 @@ std::size_t Simulation::run(std::size_t max_steps, const std::function<bool()>& 
                     error = std::current_exception();
                 }
             }
+            more = !error && !stop && done < max_steps;
+            if (more) {
+                try {
+                    step_begin(nt);
+                } catch (...) {
+                    error = std::current_exception();
+                    more = false;
+                }
+            }
+            stepped = more;
+        };
+        while (true) {
+            barrier_.serial(unt, tid, between_steps);
+            if (!more) break;  // `more` is written again only after this step's phases
+            step_phases(tid, nt, error);
         }
     }
     if (error) std::rethrow_exception(error);
@@ -243,14 +246,28 @@ void Simulation::step_begin(int team) {
 }
 
 void Simulation::step_phases(int tid, int nt, std::exception_ptr& error) {
-    // the neighbour-list check and the bonds (evaluate, barrier, gather); the serial part by thread 0;
-    // a barrier; then contacts, gather, integration and zeroing per chunk (step_team)
+    // the contact pairs and the bonds (evaluate, barrier, gather of the thread's own particles); the
+    // serial part by thread 0 and a barrier only when bonds broke (or soften, or there are no bonds);
+    // then contacts, integration, the neighbour-list check and zeroing per chunk (step_team)
     const std::uint64_t t0 = nt > 1 ? team_ticks() : 0;
     if (nt > 1) (void)barrier_.take_waited(tid);  // run()'s waits between steps are nobody's work
     const bool cuts = nt > 1 && team_bounds_.size() == static_cast<std::size_t>(nt) + 1;
     const TeamPart part{tid, nt, cuts ? team_bounds_.data() : nullptr};  // no cuts yet: equal parts
-    if (any_contacts()) contacts_.team_moved(state, part);
-    bonds.team_apply(state, part, barrier_);
+    // each thread gathers the bond loads of the particles it integrates (the chunks of its part)
+    const std::size_t n = state.size(), n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
+    const std::size_t q0 = std::min(n, part.begin(n_chunks) * kParticleChunk);
+    const std::size_t q1 = std::min(n, part.end(n_chunks) * kParticleChunk);
+    // the listed contact pairs beside the bonds, after the thread's kernel blocks (their results are
+    // still in cache when its particles gather them), when no neighbour-list rebuild is due: they read
+    // positions and velocities only; else after the bonds' failures (step_team)
+    const bool met = bonds.team_apply(state, part, barrier_, q0, q1, [&] {
+        if (any_contacts() && contacts_.pairs_early()) contacts_.team_evaluate(state, dt_, part);
+    });
+    // Quiet step (the usual one): the team met after the bond kernel (and the early contact pairs) and
+    // no bond broke. Then end_apply only adds up, touching nothing the others read (no invalidate():
+    // the contact pairs stand), and every particle's bond loads are complete once its own thread has
+    // gathered them: no barrier. Every thread reads the same answer after that barrier.
+    const bool quiet = met && !bonds.failures_pending();
     if (tid == 0) {
         // Failures recorded (the neighbour list is rebuilt in this step if any bond broke), the energy
         // they and the bond damping take. No particle load is touched: the other threads may still
@@ -265,8 +282,10 @@ void Simulation::step_phases(int tid, int nt, std::exception_ptr& error) {
             error = std::current_exception();
         }
     }
-    barrier_.wait(static_cast<unsigned>(nt), tid);
-    if (!error) step_team(part);
+    if (!quiet) barrier_.wait(static_cast<unsigned>(nt), tid);
+    // in a quiet step `error` is not read here (thread 0 may be writing it); a failure of end_apply
+    // there is rethrown after the step, whose particle loops every thread runs
+    if (quiet || !error) step_team(part);
     if (nt > 1 && static_cast<std::size_t>(tid) < team_work_.size()) {
         // this step's work of the thread: its time in the phases less its waits at the barriers
         const std::uint64_t total = team_ticks() - t0, waited = barrier_.take_waited(tid);
@@ -367,7 +386,8 @@ void Simulation::step_end() {
 
 void Simulation::step_team(const TeamPart& part) {
     const bool with_contacts = any_contacts();
-    if (with_contacts && !contacts_.team_pairs(state, bonds, dt_, part, barrier_)) return;  // finish() rethrows
+    if (with_contacts && contacts_.pairs_due() && !contacts_.team_pairs(state, bonds, dt_, part, barrier_))
+        return;  // finish() rethrows
     const std::size_t n = state.size();
     const std::size_t n_chunks = (n + kParticleChunk - 1) / kParticleChunk;
     // contiguous ranges of chunks per thread (the ranges depend on the team, what a chunk computes does not)
@@ -384,6 +404,7 @@ void Simulation::step_team(const TeamPart& part) {
         }
         integrate_chunk(c, sums);
         if (with_contacts) {
+            contacts_.chunk_moved(state, c);
             double post = 0;
             for (std::size_t p = p0; p < p1; ++p) post += roll[p].dot(state.w[p]);
             sums[6] = post;

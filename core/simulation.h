@@ -63,7 +63,9 @@ class Simulation {
     /// Up to max_steps steps; after each, after_step (may be empty) is called and the run stops when it
     /// returns false. Returns the steps taken. With several threads the steps run in one parallel
     /// region and after_step on thread 0 inside it (it must not start threads that wait for the
-    /// team); results are bitwise those of step() in a loop. Exceptions propagate after the region.
+    /// team) and must not move particles (it may read anything: the neighbour-list check of the
+    /// next step is made before it; between run() calls the state may be changed freely); results are
+    /// bitwise those of step() in a loop. Exceptions propagate after the region.
     std::size_t run(std::size_t max_steps, const std::function<bool()>& after_step = {});
     /// Step until time >= t_end; `observer` (may be empty) is called every `every` steps and at the end.
     void run_until(double t_end, const std::function<void(const Simulation&)>& observer = {}, std::size_t every = 0);
@@ -87,7 +89,8 @@ class Simulation {
    private:
     /// Partial sums per particle chunk: kinetic energy, powers of external loads, local damping,
     /// viscous damping, constraints; rolling-torque power before and after the update.
-    static constexpr std::size_t kSums = 7;
+    // 7 sums per particle chunk, padded to 8 doubles (a cache line: the chunks of two threads share none)
+    static constexpr std::size_t kSums = 8;
     /// The part of a step after the bonds, run by every thread of the team (part; a lone thread: TeamPart{}):
     /// contacts, then per particle chunk the gathered loads, the leapfrog update and the zeroing of
     /// f / t for the next step. Fixed chunks, partial sums per chunk: independent of nt.
@@ -127,7 +130,7 @@ class Simulation {
     bool initialized_ = false;
     std::vector<Vec3> x0_;  // positions at initialisation (gravity potential reference)
     bool has_bond_damping_ = false;
-    std::vector<double> integrate_sums_;  // kSums per particle chunk
+    std::vector<double, CacheAlignedAllocator<double>> integrate_sums_;  // kSums per particle chunk
     std::vector<std::uint8_t> chunk_external_;  // per particle chunk: any external load (scan_external_loads)
     /// Which chunks carry external loads (state.f_external / t_external), at the start of every run().
     void scan_external_loads();

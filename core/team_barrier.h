@@ -47,15 +47,33 @@ class TeamBarrier {
             count_.store(0, std::memory_order_relaxed);
             generation_.store(g + 1, std::memory_order_release);
         } else {
-            for (unsigned spins = 0; generation_.load(std::memory_order_acquire) == g; ++spins) {
-                if (spins < 4096) {
-#if defined(__x86_64__) || defined(__i386__)
-                    __builtin_ia32_pause();
-#endif
-                } else {
-                    std::this_thread::yield();
-                }
-            }
+            for (unsigned spins = 0; generation_.load(std::memory_order_acquire) == g; ++spins) pause(spins);
+        }
+        if (tid >= 0 && tid < kTracked) waited_[tid].ticks += team_ticks() - t0;
+    }
+    /// A barrier with a serial section: every thread but thread 0 arrives and waits; thread 0 waits
+    /// for their arrival, runs serial() and then releases them. One crossing instead of the two of a
+    /// barrier, the serial part, a barrier. serial() runs after every other thread's work before the
+    /// call and before any of their work after it (the same ordering as the two barriers); its time
+    /// counts as thread 0's waiting (it is not part of its share of the parallel work).
+    template <class Serial>
+    void serial(unsigned n_threads, int tid, Serial&& serial) {
+        if (n_threads <= 1) {
+            serial();
+            return;
+        }
+        const std::uint64_t t0 = team_ticks();
+        if (tid == 0) {
+            const unsigned g = generation_.load(std::memory_order_relaxed);  // only thread 0 moves it now
+            // acquire on the count: the arrivals' fetch_adds form one release sequence
+            for (unsigned spins = 0; count_.load(std::memory_order_acquire) != n_threads - 1; ++spins) pause(spins);
+            serial();
+            count_.store(0, std::memory_order_relaxed);
+            generation_.store(g + 1, std::memory_order_release);
+        } else {
+            const unsigned g = generation_.load(std::memory_order_acquire);
+            count_.fetch_add(1, std::memory_order_acq_rel);
+            for (unsigned spins = 0; generation_.load(std::memory_order_acquire) == g; ++spins) pause(spins);
         }
         if (tid >= 0 && tid < kTracked) waited_[tid].ticks += team_ticks() - t0;
     }
@@ -73,6 +91,15 @@ class TeamBarrier {
     }
 
    private:
+    static void pause(unsigned spins) {
+        if (spins < 4096) {
+#if defined(__x86_64__) || defined(__i386__)
+            __builtin_ia32_pause();
+#endif
+        } else {
+            std::this_thread::yield();
+        }
+    }
     struct alignas(64) Waited {
         std::uint64_t ticks = 0;
     };
