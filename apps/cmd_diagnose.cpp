@@ -150,6 +150,17 @@ void print_summary(const Diagnosis& d) {
                 blind += (blind.empty() ? "" : ", ") + one.str();
             }
         if (!blind.empty()) std::printf("not detectable inside its physical bounds with these data: %s\n", blind.c_str());
+        std::string rough;  // whose detection limit rests on a sensitivity that is mostly seed noise
+        for (const CandidateScore& c : d.rounds.back().candidates)
+            if (!c.resolved()) {
+                std::ostringstream one;
+                one.precision(2);
+                one << c.effect << " (resolution " << c.resolution << ")";
+                rough += (rough.empty() ? "" : ", ") + one.str();
+            }
+        if (!rough.empty())
+            std::printf("sensitivity not resolved above the seed noise at the screening step (its detection limit is "
+                        "unreliable, the effect may need more seeds or a larger step to be seen): %s\n", rough.c_str());
     }
     std::printf("%s (%d model points, %.0f s)\n", d.conclusion.c_str(), d.evaluations, d.wall_seconds);
 }

@@ -286,7 +286,8 @@ int cmd_report(const ReportArgs& a) {
                    << " | " << c.at("p").get<double>() << " | " << c.at("p_adjusted").get<double>() << " | " << c.at("unabsorbed").get<double>() << " | ";
                 if (c.contains("detection_limit") && c.at("detection_limit").is_number())
                     md << c.at("detection_limit").get<double>() << " " << c.at("unit").get<std::string>()
-                       << (c.value("detectable_in_bounds", true) ? "" : " (beyond its bounds)");
+                       << (c.value("detectable_in_bounds", true) ? "" : " (beyond its bounds)")
+                       << (c.value("sensitivity_resolved", true) ? "" : " (sensitivity unresolved)");
                 else
                     md << "-";
                 md << " | ";

@@ -343,12 +343,17 @@ std::vector<double> profile_grid(const CandidateScore& c, int points) {
 void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint& base, const Eigen::MatrixXd& Jall,
              const Eigen::VectorXd& m0, bool structure_driven) {
     const DiagnoseOptions& opt = ctx.opt;
-    std::vector<std::size_t> chosen;
-    // structure_driven: nothing is significant; the top candidate alone is profiled (for its size)
-    if (structure_driven && !cands.empty()) chosen.push_back(0);
-    for (std::size_t i = 0; !structure_driven && i < cands.size() && static_cast<int>(chosen.size()) < opt.profile_candidates; ++i)
-        if (cands[i].p_adjusted < opt.alpha) chosen.push_back(i);
-    if (chosen.empty()) return;
+    // structure_driven: nothing is significant; the top candidate alone is profiled (for its size). Else the
+    // significant ones, smallest p first, profile_candidates at a time, until some profiled one removes
+    // something (a positive gain) or none is left: what it cost before when a leader explains the residual,
+    // and a first-order ranking whose leaders all remove nothing (their linearisation fits, the effect
+    // itself does not) is looked past instead of trusted. (Going on until several remove something let a
+    // look-alike outbid the true effect: hidden softening, bond damping +61 against softening +52.)
+    std::vector<std::size_t> pending;
+    if (structure_driven && !cands.empty()) pending.push_back(0);
+    for (std::size_t i = 0; !structure_driven && i < cands.size(); ++i)
+        if (cands[i].p_adjusted < opt.alpha) pending.push_back(i);
+    if (pending.empty()) return;
     // projector onto the complement of the fitted directions in the whitened space
     Eigen::MatrixXd X(Jall.rows(), Jall.cols());
     for (Eigen::Index j = 0; j < Jall.cols(); ++j) X.col(j) = ctx.whiten(Jall.col(j));
@@ -358,17 +363,17 @@ void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint&
         return (z - X * qr.solve(z)).squaredNorm();
     };
     const double chi0 = left(m0);
-    std::vector<std::vector<double>> sizes(chosen.size());  // per chosen candidate: the sizes run so far
-    auto evaluate = [&](const std::vector<std::pair<std::size_t, double>>& which) {  // (index into chosen, gamma)
+    std::map<std::size_t, std::vector<double>> sizes;  // per profiled candidate (index into cands): the sizes run
+    auto evaluate = [&](const std::vector<std::pair<std::size_t, double>>& which) {  // (index into cands, gamma)
         std::vector<ModelPoint> pts;
         for (const auto& [c, g] : which) {
             ModelPoint p = base;
-            p.effects.emplace_back(cands[chosen[c]].effect, g);
+            p.effects.emplace_back(cands[c].effect, g);
             pts.push_back(p);
         }
         const std::vector<Eigen::MatrixXd> Y = ctx.run(pts);
         for (std::size_t k = 0; k < which.size(); ++k) {
-            CandidateScore& c = cands[chosen[which[k].first]];
+            CandidateScore& c = cands[which[k].first];
             sizes[which[k].first].push_back(which[k].second);
             const double gain = chi0 - left(Y[k].rowwise().mean());
             if (!c.profiled || gain > c.profile_gain) {
@@ -378,26 +383,37 @@ void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint&
             }
         }
     };
-    std::vector<std::pair<std::size_t, double>> batch;
-    for (std::size_t c = 0; c < chosen.size(); ++c)
-        for (double g : profile_grid(cands[chosen[c]], opt.profile_points)) batch.emplace_back(c, g);
-    ctx.say("  profile of " + std::to_string(chosen.size()) + " significant candidates (" + std::to_string(batch.size()) +
-            " model points)");
+    std::vector<std::size_t> chosen;
+    std::size_t next = 0;
+    int removing = 0;  // profiled candidates with a positive gain
     try {
-        evaluate(batch);
-        for (int it = 0; it < opt.profile_expand; ++it) {
-            batch.clear();
-            for (std::size_t c = 0; c < chosen.size(); ++c) {
-                const CandidateScore& cs = cands[chosen[c]];
-                const EffectInfo& e = effect_info(cs.effect);
-                double outer = 0;
-                for (double g : sizes[c]) outer = std::abs(g) > std::abs(outer) ? g : outer;
-                if (cs.profile_gamma != outer) continue;  // the best lies inside the sizes run
-                const double next = std::clamp(2.0 * outer, e.lower, e.upper);
-                if (next != outer) batch.emplace_back(c, next);
-            }
-            if (batch.empty()) break;
+        while (next < pending.size() && removing == 0) {
+            std::vector<std::size_t> wave;
+            while (next < pending.size() && static_cast<int>(wave.size()) < opt.profile_candidates)
+                wave.push_back(pending[next++]);
+            std::vector<std::pair<std::size_t, double>> batch;
+            for (std::size_t c : wave)
+                for (double g : profile_grid(cands[c], opt.profile_points)) batch.emplace_back(c, g);
+            ctx.say("  profile of " + std::to_string(wave.size()) + (chosen.empty() ? "" : " more") +
+                    " significant candidates (" + std::to_string(batch.size()) + " model points)");
+            chosen.insert(chosen.end(), wave.begin(), wave.end());
             evaluate(batch);
+            for (int it = 0; it < opt.profile_expand; ++it) {
+                batch.clear();
+                for (std::size_t c : wave) {
+                    const CandidateScore& cs = cands[c];
+                    const EffectInfo& e = effect_info(cs.effect);
+                    double outer = 0;
+                    for (double g : sizes[c]) outer = std::abs(g) > std::abs(outer) ? g : outer;
+                    if (cs.profile_gamma != outer) continue;  // the best lies inside the sizes run
+                    const double grown = std::clamp(2.0 * outer, e.lower, e.upper);
+                    if (grown != outer) batch.emplace_back(c, grown);
+                }
+                if (batch.empty()) break;
+                evaluate(batch);
+            }
+            for (std::size_t c : wave) removing += cands[c].profile_gain > 0 ? 1 : 0;
+            if (structure_driven) break;
         }
     } catch (const std::runtime_error& e) {
         ctx.say(std::string("  profile stopped (a point failed): ") + e.what());
@@ -529,11 +545,16 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
                 Jall.col(static_cast<Eigen::Index>(nt + j)) = (G[j].rowwise().mean() - m0) / (gp[j].effects[j].second - base.effects[j].second);
         }
         R.candidates = score_candidates(d.sigma, ctx.ym - m0, Jall, S, remaining, derive_seed(opt.mc_seed, static_cast<std::uint64_t>(round)), opt.mc_draws, opt.alpha);
+        for (CandidateScore& c : R.candidates)
+            for (std::size_t j = 0; j < remaining.size(); ++j)
+                if (remaining[j].name == c.effect)
+                    c.resolution = sensitivity_resolution(Y[0], Y[1 + nt + j], [&ctx](const Eigen::VectorXd& v) { return ctx.whiten(v); });
         for (const CandidateScore& c : R.candidates)
             ctx.say("  " + std::to_string(c.rank) + ". " + c.effect + "  t " + fmt(c.t, 3) + "  p " + fmt(c.p, 3) +
                     "  p_adj " + fmt(c.p_adjusted, 3) + "  unabsorbed " + fmt(c.unabsorbed, 2) + "  detectable from " +
                     (std::isfinite(c.detection_limit) ? fmt(c.detection_limit, 3) + " " + effect_info(c.effect).unit : "-") +
-                    (detectable_in_bounds(c) ? "" : " (beyond its bounds)"));
+                    (detectable_in_bounds(c) ? "" : " (beyond its bounds)") +
+                    (c.resolved() ? "" : " (sensitivity not resolved above the seed noise, resolution " + fmt(c.resolution, 2) + ")"));
         {
             const CandidateScore& c = R.candidates.front();
             R.remainder_p = c.dof > 0 ? gsl_cdf_chisq_Q(c.dispersion * c.dof, c.dof) : 1.0;

@@ -117,7 +117,7 @@ struct DiagnoseOptions {
     bool polish = true;                         ///< refit theta on chi2 before the first screening
     double polish_tolerance = 1.5;              ///< the polished point is kept unless its geometric error exceeds this x the calibrated one
     int profile_points = 3;                     ///< sizes per significant candidate in the profile (0 = rank by the score alone)
-    int profile_candidates = 2;                 ///< significant candidates profiled per round (best p first)
+    int profile_candidates = 2;                 ///< significant candidates profiled at a time (best p first; more only while none removes anything)
     int profile_expand = 2;                     ///< doublings of a candidate's size while its best is the outermost
     double noise_floor = 1e-3;                  ///< sd floor, fraction of the test's largest |y_m|
     /// After a confirmed effect, a round whose score tests find nothing still tries its best candidate
@@ -174,6 +174,12 @@ struct CandidateScore {
     /// effect). INFINITY for an absorbed candidate. Beyond the effect's bounds: these tests, at this
     /// noise, cannot see it at any physical size.
     double detection_limit = INFINITY;
+    /// How well the screening run resolves the sensitivity above the seed noise (sensitivity_resolution()):
+    /// about 1 when the perturbed run only reshuffled the breakage sequence, 1 + |signal|^2 / |noise|^2 in
+    /// general. Below kResolvedSensitivity the direction, and with it the detection limit, is mostly noise.
+    double resolution = NAN;
+    bool resolved() const { return !(resolution < kResolvedSensitivity); }
+    static constexpr double kResolvedSensitivity = 4.0;  ///< signal at least sqrt(3) x the noise in norm
     // The profile (significant candidates only, DiagnoseOptions::profile_points > 0): the model run with
     // the effect itself at a few sizes around gamma_linear (doubled while the outermost is best), the fitted
     // directions projected out linearly.
@@ -265,6 +271,16 @@ Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& 
 /// Score statistics of the candidate signatures S (rows x m, per unit gamma) against residual r,
 /// with the columns of J (rows x p) projected out, under covariance Sigma; alpha: the family-wise level
 /// the detection limits refer to.
+/// Resolution of a finite-difference sensitivity run with common seeds (columns of y0 and y1: the same
+/// seeds at gamma = 0 and at the screening step; rows: the measured grid): with the per-seed differences
+/// D_s = y1_s - y0_s and their mean D, both whitened by `whiten` (the metric of the score),
+///   |W D|^2 / (sum_s |W (D_s - D)|^2 / (n_s (n_s - 1))).
+/// The denominator estimates E|W (D - E D)|^2 without bias, so the ratio is about 1 when D is noise alone
+/// (a perturbation that only reshuffles which bonds break) and 1 + |W E D|^2 / E|W (D - E D)|^2 in general.
+/// NAN with fewer than two seeds; INFINITY when every seed moved alike (no scatter).
+double sensitivity_resolution(const Eigen::MatrixXd& y0, const Eigen::MatrixXd& y1,
+                              const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& whiten);
+
 std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,
                                              const Eigen::MatrixXd& J, const Eigen::MatrixXd& S,
                                              const std::vector<EffectInfo>& effects, std::uint64_t mc_seed = 1,

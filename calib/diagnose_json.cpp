@@ -70,6 +70,8 @@ nlohmann::json to_json(const Diagnosis& d) {
                              {"unabsorbed", c.unabsorbed}, {"gamma_linear", c.gamma_linear}, {"step", c.step},
                              {"detection_limit", std::isfinite(c.detection_limit) ? nlohmann::json(c.detection_limit) : nlohmann::json()},
                              {"detectable_in_bounds", detectable_in_bounds(c)},
+                             {"sensitivity_resolution", std::isfinite(c.resolution) ? nlohmann::json(c.resolution) : nlohmann::json()},
+                             {"sensitivity_resolved", c.resolved()},
                              {"unit", effect_info(c.effect).unit}, {"one_sided", effect_info(c.effect).one_sided()},
                              {"sensitivity", c.sensitivity}});
         for (std::size_t i = 0; i < r.candidates.size(); ++i) {

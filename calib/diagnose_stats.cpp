@@ -212,6 +212,19 @@ std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const
     return ranked;
 }
 
+double sensitivity_resolution(const Eigen::MatrixXd& y0, const Eigen::MatrixXd& y1,
+                              const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& whiten) {
+    const Eigen::Index ns = y0.cols();
+    if (ns < 2 || y1.cols() != ns || y1.rows() != y0.rows()) return NAN;
+    const Eigen::MatrixXd D = y1 - y0;
+    const Eigen::VectorXd mean = D.rowwise().mean();
+    double scatter = 0;
+    for (Eigen::Index s = 0; s < ns; ++s) scatter += whiten(D.col(s) - mean).squaredNorm();
+    const double noise = scatter / static_cast<double>(ns * (ns - 1));
+    const double signal = whiten(mean).squaredNorm();
+    return noise > 0 ? signal / noise : (signal > 0 ? INFINITY : NAN);
+}
+
 bool detectable_in_bounds(const CandidateScore& c) {
     const EffectInfo& e = effect_info(c.effect);
     const double reach = e.one_sided() ? e.upper : std::max(std::abs(e.lower), std::abs(e.upper));

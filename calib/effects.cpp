@@ -26,7 +26,9 @@ const std::vector<EffectInfo>& effect_library() {
          "rate-dependent (viscous) bond forces: the fibre matrix dissipates energy in proportion to the strain rate",
          "bending, compression, cutting",
          "measured force above the model while loading, below while unloading (hysteresis); larger cutting work",
-         0.05, 0.0, 1.0},
+         // 0.25, not 0.05: at 0.05 the screening run differed from the base mostly by which bonds broke (the
+         // one-step estimate of a hidden 1.0 was 0.023, t 2.7; at 0.25: t 5.0)
+         0.25, 0.0, 1.0},
         {"softening", "-",
          "bonds soften after their strength is reached (damage with a fracture energy) instead of failing at once: "
          "fibres pull out and bridge the crack",

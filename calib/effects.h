@@ -32,7 +32,8 @@ struct EffectInfo {
     std::string phenomenon;  ///< the physics in one sentence
     std::string acts_on;     ///< tests it changes
     std::string signature;   ///< the residual it leaves when the model lacks it
-    double step = 0;         ///< screening perturbation: a small but resolvable size [unit]
+    double step = 0;         ///< screening perturbation: small, but large enough that the finite difference is
+                             ///< resolved above the seed noise (CandidateScore::resolution) [unit]
     double lower = 0;        ///< bounds of gamma during the refit [unit]
     double upper = 0;
     bool one_sided() const { return lower >= 0; }  ///< only gamma > 0 is physical: one-sided score test

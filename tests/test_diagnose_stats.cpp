@@ -521,3 +521,40 @@ TEST_CASE("an effect hidden at its detection limit is detected about half the ti
         }
     gsl_rng_free(rng);
 }
+
+TEST_CASE("the resolution of a finite-difference sensitivity: about 1 for reshuffled seeds, 1 + signal/noise otherwise",
+          "[diagnose]") {
+    // 3 common seeds, 2000 rows, identity metric. The perturbed run differs from the base by independent
+    // noise of sd tau per row and seed (what a breakage sequence changed by the perturbation does), plus
+    // optionally a systematic shift mu. E|mean D - mu|^2 = n tau^2 / 3, and the scatter estimate is unbiased
+    // for it, so the ratio is 1 + |mu|^2 / (n tau^2 / 3). Its spread without a shift: the numerator's chi2 on
+    // n dof and the denominator's on 2n, relative sd sqrt(2/n + 1/n) = 3.9 % at n = 2000; the margin 0.2 is 5 sd.
+    const int n = 2000, ns = 3;
+    const double tau = 0.7;
+    auto identity = [](const Eigen::VectorXd& v) { return v; };
+    Eigen::MatrixXd y0(n, ns), noise(n, ns);
+    for (int r = 0; r < n; ++r)
+        for (int s = 0; s < ns; ++s) {
+            y0(r, s) = 10.0 + 3.0 * unit_normal(derive_seed(71, static_cast<std::uint64_t>(r * ns + s)));
+            noise(r, s) = tau * unit_normal(derive_seed(72, static_cast<std::uint64_t>(r * ns + s)));
+        }
+    const double reshuffled = sensitivity_resolution(y0, y0 + noise, identity);
+    CHECK(reshuffled == Approx(1.0).margin(0.2));
+    CHECK(reshuffled < CandidateScore::kResolvedSensitivity);
+    // a shift with |mu|^2 = 3 x the noise of the mean (mu^2 = tau^2 per row): expected ratio 4; relative sd
+    // of the numerator sqrt((2/9 + 4/3) / n) / (4/3) = 2.1 %, of the denominator 2.2 %: about 0.12 on the
+    // ratio, the margin 0.8 is over 6 sd
+    Eigen::MatrixXd shift(n, ns);
+    const double mu = std::sqrt(3.0 * tau * tau / ns);
+    for (int r = 0; r < n; ++r) shift.row(r).setConstant(r % 2 ? mu : -mu);
+    const double resolved = sensitivity_resolution(y0, y0 + noise + shift, identity);
+    CHECK(resolved == Approx(4.0).margin(0.8));
+    // every seed moved alike: no scatter but round-off, resolved beyond any threshold (exactly INFINITY for
+    // an exactly zero scatter); one seed: undefined
+    CHECK(sensitivity_resolution(y0, y0 + shift, identity) > 1e12);
+    CHECK(std::isinf(sensitivity_resolution(Eigen::MatrixXd::Zero(n, ns), Eigen::MatrixXd::Constant(n, ns, 0.5), identity)));
+    CHECK(std::isnan(sensitivity_resolution(y0.leftCols(1), (y0 + shift).leftCols(1), identity)));
+    // the metric matters only through its weights: scaling every row by 5 leaves the ratio unchanged
+    auto scaled = [](const Eigen::VectorXd& v) { return Eigen::VectorXd(5.0 * v); };
+    CHECK(sensitivity_resolution(y0, y0 + noise + shift, scaled) == Approx(resolved).epsilon(1e-12));
+}
