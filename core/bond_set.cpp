@@ -227,7 +227,6 @@ bool BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
         if (before_barrier) before_barrier();
         return false;
     }
-    const std::size_t n = s.size();
     const unsigned nt = static_cast<unsigned>(part.nt);
     const std::size_t n_blocks = n_slots_ / kBondBlock;
     double* f = s.f.data()->data();
@@ -271,7 +270,6 @@ bool BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
     }
     barrier.wait(nt, part.tid);
     gather_bond_records(rec_.data(), adj_offset_.data(), adj_slot_.data(), p_begin, p_end, f, t);
-    (void)n;
     return true;
 }
 

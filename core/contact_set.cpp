@@ -114,8 +114,7 @@ void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool 
         // to be of the current positions; else made here
         if (!moved_valid_ || moved_.size() != n_chunks_) {
             moved_.assign(n_chunks_, Moved{});
-            for (std::size_t c = 0; c < n_chunks_; ++c)
-                moved_[c].moved = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
+            for (std::size_t c = 0; c < n_chunks_; ++c) chunk_moved(s, c);
         }
         for (std::size_t c = 0; c < n_chunks_ && !stale_; ++c) stale_ = moved_[c].moved != 0;
     }
