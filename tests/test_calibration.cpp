@@ -4,6 +4,8 @@
 
 #include <catch2/catch.hpp>
 
+#include "tests/temp_dir.h"
+
 #include <cmath>
 #include <filesystem>
 
@@ -66,8 +68,8 @@ TEST_CASE("an interrupted calibration resumes to the same result", "[calibration
     const LabSetup lab = lab_started_at({110e6, 40e6, 40e6});
     CalibrationOptions o = small_options();
     o.optimiser.local_evaluations = 8;
-    const auto dir = std::filesystem::temp_directory_path() / "stalk_test_resume";
-    std::filesystem::create_directories(dir);
+    const testing::TempDir tmp("resume");
+    const std::filesystem::path& dir = tmp.path;
 
     const CalibrationResult full = calibrate(lab, meas, o, nullptr);
 
@@ -89,7 +91,6 @@ TEST_CASE("an interrupted calibration resumes to the same result", "[calibration
     CHECK(resumed.evaluations + resumed.replayed == full.evaluations);
     CHECK(resumed.best.params == full.best.params);                 // bitwise: same inputs, same seeds
     CHECK(resumed.best.objective == full.best.objective);
-    std::filesystem::remove_all(dir);
 }
 
 TEST_CASE("calibration options are validated", "[calibration]") {

@@ -4,6 +4,8 @@
 #include "uq/h5_store.h"
 
 #include <catch2/catch.hpp>
+
+#include "tests/temp_dir.h"
 #include <gsl/gsl_randist.h>
 #include <gsl/gsl_rng.h>
 
@@ -64,16 +66,11 @@ EnsembleResult synthetic_result() {
     return res;
 }
 
-fs::path temp_dir(const std::string& name) {
-    const fs::path d = fs::temp_directory_path() / name;
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
-}
 }  // namespace
 
 TEST_CASE("an ensemble result survives an HDF5 round trip bitwise", "[h5]") {
-    const fs::path dir = temp_dir("stalk_test_h5_roundtrip");
+    const testing::TempDir tmp("h5_roundtrip");
+    const fs::path& dir = tmp.path;
     const fs::path file = dir / "ensemble.h5";
     EnsembleResult res = synthetic_result();
     res.bending.band.sim_mean_crit = std::numeric_limits<double>::infinity();  // an unbounded band is stored too
@@ -107,7 +104,8 @@ TEST_CASE("an ensemble result survives an HDF5 round trip bitwise", "[h5]") {
 }
 
 TEST_CASE("HDF5 errors name the file and leave no partial output", "[h5]") {
-    const fs::path dir = temp_dir("stalk_test_h5_errors");
+    const testing::TempDir tmp("h5_errors");
+    const fs::path& dir = tmp.path;
     const fs::path missing_dir = dir / "no" / "such" / "dir" / "e.h5";
     CHECK_THROWS_WITH(write_ensemble_h5(missing_dir, synthetic_result(), "{}"), Catch::Contains(missing_dir.string()));
     CHECK_THROWS_WITH(read_ensemble_h5(dir / "absent.h5"), Catch::Contains("absent.h5"));
@@ -132,7 +130,8 @@ TEST_CASE("h5dump lists the documented groups and datasets", "[h5]") {
         WARN("h5dump not installed (Debian package hdf5-tools): layout check skipped");
         return;
     }
-    const fs::path dir = temp_dir("stalk_test_h5_dump");
+    const testing::TempDir tmp("h5_dump");
+    const fs::path& dir = tmp.path;
     write_ensemble_h5(dir / "e.h5", synthetic_result(), "{}");
     const std::string cmd = "h5dump -n 1 " + (dir / "e.h5").string() + " > " + (dir / "list.txt").string() + " 2>&1";
     REQUIRE(std::system(cmd.c_str()) == 0);

@@ -13,6 +13,8 @@
 
 #include <catch2/catch.hpp>
 
+#include "tests/temp_dir.h"
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -54,9 +56,8 @@ TEST_CASE("an ensemble split over MPI ranks is bitwise identical to the single-p
     const fs::path exe = driver();
     INFO("driver " << exe);
     REQUIRE(fs::exists(exe));
-    const fs::path dir = fs::temp_directory_path() / "stalk_test_mpi_ensemble";
-    fs::remove_all(dir);
-    fs::create_directories(dir);
+    const testing::TempDir tmp("mpi_ensemble");
+    const fs::path& dir = tmp.path;
 
     const testing::TinyEnsemble t = testing::tiny_ensemble(4);
     const EnsembleResult here = run_ensemble(t.lab, t.material, t.options);

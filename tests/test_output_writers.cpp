@@ -5,6 +5,8 @@
 
 #include <catch2/catch.hpp>
 
+#include "tests/temp_dir.h"
+
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -20,17 +22,7 @@ using namespace stalk;
 
 namespace {
 
-/// Fresh empty directory, removed at scope exit.
-struct TempDir {
-    fs::path path;
-    explicit TempDir(const std::string& tag) {
-        path = fs::temp_directory_path() / ("stalk_out_" + tag + "_" + std::to_string(::getpid()));
-        fs::remove_all(path);
-        fs::create_directories(path);
-    }
-    ~TempDir() { std::error_code ec; fs::remove_all(path, ec); }
-    std::size_t count() const { return static_cast<std::size_t>(std::distance(fs::directory_iterator(path), {})); }
-};
+using testing::TempDir;
 
 /// Value of attribute `name` in the first tag (at or after `from`) that has it.
 std::string attribute(const std::string& xml, const std::string& name, std::size_t from = 0) {
