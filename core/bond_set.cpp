@@ -202,23 +202,31 @@ void BondSet::begin_apply(const ParticleState& s, int team_size) {
                   "the bond kernel reads Eigen vectors and quaternions as flat arrays");
     const std::size_t n = s.size();
     if (packed_dirty_ || packed_particles_ != n || packed_bonds_ != size() || packed_intact_ != intact) pack(n);
-    last_broken_energy_ = 0;
-    team_broken_.assign(static_cast<std::size_t>(std::max(1, team_size)), TeamCount{});
-    softened_broken_ = 0;
+    if (last_broken_energy_ != 0) last_broken_energy_ = 0;
+    // (written only where it changes: the other threads of a team read these during the step, and a
+    // write by thread 0 would cost each of them a cache-line transfer every step)
+    const std::size_t team = static_cast<std::size_t>(std::max(1, team_size));
+    if (team_broken_.size() != team) team_broken_.assign(team, TeamCount{});
+    for (TeamCount& c : team_broken_)
+        if (c.broken != 0) c.broken = 0;
+    if (softened_broken_ != 0) softened_broken_ = 0;
     BondKernelArgs& a = args_;
     // the kernel reads the particle state through these (team_apply must be given the same state)
     // and writes only the packed outputs and records
-    a.x = s.x.data()->data();
-    a.q = s.q.data()->coeffs().data();
-    a.v = s.v.data()->data();
-    a.w = s.w.data()->data();
-    a.pi = slot_i_.data();
-    a.pj = slot_j_.data();
-    a.in = in_.data();
-    a.out = out_.data();
-    a.rec = rec_.data();
-    a.damping = damping_;
-    a.outer_fibre = criterion == TensionCriterion::OuterFibre;
+    auto set = [](auto& field, auto value) {
+        if (field != value) field = value;
+    };
+    set(a.x, static_cast<const double*>(s.x.data()->data()));
+    set(a.q, static_cast<const double*>(s.q.data()->coeffs().data()));
+    set(a.v, static_cast<const double*>(s.v.data()->data()));
+    set(a.w, static_cast<const double*>(s.w.data()->data()));
+    set(a.pi, static_cast<const std::uint64_t*>(slot_i_.data()));
+    set(a.pj, static_cast<const std::uint64_t*>(slot_j_.data()));
+    set(a.in, static_cast<const double*>(in_.data()));
+    set(a.out, out_.data());
+    set(a.rec, rec_.data());
+    set(a.damping, damping_);
+    set(a.outer_fibre, criterion == TensionCriterion::OuterFibre);
 }
 
 bool BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& barrier, std::size_t p_begin,
@@ -248,7 +256,8 @@ bool BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
                                        ready_[te] - g, first_block_.data(), b0, p_begin, p_end, f, t);
             g = ready_[te];
         }
-        team_broken_[static_cast<std::size_t>(part.tid)].broken = broken;
+        // (begin_apply left it 0; a store of the same 0 would still move the line to this core)
+        if (broken != 0) team_broken_[static_cast<std::size_t>(part.tid)].broken = broken;
         if (before_barrier) before_barrier();
         barrier.wait(nt, part.tid);
         if (b0 > 0 || b1 < n_blocks)  // (a lone thread has gathered every particle in its tiles)
@@ -259,8 +268,8 @@ bool BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& ba
     const std::size_t b0 = part.begin(n_blocks), b1 = part.end(n_blocks);
     // with softening: every block's outputs first, then the damage pass (serial, bond order), then the
     // gather per particle in CSR order (deterministic whatever the thread count)
-    team_broken_[static_cast<std::size_t>(part.tid)].broken =
-        evaluate_bond_blocks(args_, part.begin(n_blocks), part.end(n_blocks));
+    if (const std::size_t broken = evaluate_bond_blocks(args_, b0, b1); broken != 0)
+        team_broken_[static_cast<std::size_t>(part.tid)].broken = broken;
     if (before_barrier) before_barrier();
     barrier.wait(nt, part.tid);
     if (part.tid == 0) {

@@ -37,21 +37,6 @@ struct BreakEvent {
     double stress_ratio = 0;  ///< stress/strength of the failing criterion (>= 1)
 };
 
-/// Minimal 64-byte aligned allocator for the packed arrays.
-template <class T>
-struct CacheAlignedAllocator {
-    using value_type = T;
-    CacheAlignedAllocator() = default;
-    template <class U>
-    CacheAlignedAllocator(const CacheAlignedAllocator<U>&) {}
-    T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t(64))); }
-    void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t(64)); }
-    template <class U>
-    bool operator==(const CacheAlignedAllocator<U>&) const {
-        return true;
-    }
-};
-
 struct BondSet {
     // topology and reference state
     std::vector<std::uint32_t> pi, pj;

@@ -7,6 +7,16 @@
 
 namespace stalk {
 
+namespace {
+// A store of an unchanged value still takes the cache line away from the other threads of a team, who
+// read these members during the step (prepare and finish run on thread 0 between the steps; thread 0
+// reads every chunk's flag and partial sums): each would pay a transfer between the cores every step.
+template <class T>
+void set_if_changed(T& field, const T& value) {
+    if (!(field == value)) field = value;
+}
+}  // namespace
+
 void ContactSet::setup(const ParticleState& s, const ContactMaterial& particle_material, double skin) {
     if (!(skin > 0)) throw std::invalid_argument("contact.skin must be > 0 (got " + std::to_string(skin) + ")");
     material_ = particle_material;
@@ -105,10 +115,10 @@ void ContactSet::rebuild(const ParticleState& s, const BondSet& bonds) {
 }
 
 void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool particles) {
-    n_ = s.size();
-    n_chunks_ = (n_ + kParticleChunk - 1) / kParticleChunk;
-    particles_ = particles && list_ != nullptr;
-    stale_ = particles_ && (force_rebuild_ || list_->stale(s));
+    set_if_changed(n_, s.size());
+    set_if_changed(n_chunks_, (n_ + kParticleChunk - 1) / kParticleChunk);
+    set_if_changed(particles_, particles && list_ != nullptr);
+    set_if_changed(stale_, particles_ && (force_rebuild_ || list_->stale(s)));
     if (particles_ && !stale_) {
         // the check of the previous step (made after its integration, chunk by chunk) if it is known
         // to be of the current positions; else made here
@@ -116,12 +126,14 @@ void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool 
             moved_.assign(n_chunks_, Moved{});
             for (std::size_t c = 0; c < n_chunks_; ++c) chunk_moved(s, c);
         }
-        for (std::size_t c = 0; c < n_chunks_ && !stale_; ++c) stale_ = moved_[c].moved != 0;
+        bool moved = false;
+        for (std::size_t c = 0; c < n_chunks_ && !moved; ++c) moved = moved_[c].moved != 0;
+        set_if_changed(stale_, moved);
     }
     if (moved_.size() != n_chunks_) moved_.assign(n_chunks_, Moved{});  // chunk_moved() writes every chunk
-    moved_valid_ = false;
-    early_ = particles_ && !stale_;
-    rebuild_error_ = nullptr;
+    set_if_changed(moved_valid_, false);
+    set_if_changed(early_, particles_ && !stale_);
+    if (rebuild_error_) rebuild_error_ = nullptr;
     if (rolling_.size() != n_) rolling_.assign(n_, Vec3::Zero());
     const double inf = std::numeric_limits<double>::infinity();
     if (tool_pairs_.size() != tools.size()) {
@@ -156,7 +168,9 @@ void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool 
 
 void ContactSet::chunk_moved(const ParticleState& s, std::size_t c) {
     if (!particles_ || list_->stale(s)) return;
-    moved_[c].moved = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
+    // stored only when it changes: thread 0 reads every chunk's flag in prepare()
+    const std::uint8_t moved = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
+    if (moved_[c].moved != moved) moved_[c].moved = moved;
 }
 
 void ContactSet::team_evaluate(const ParticleState& s, double dt, const TeamPart& part) {
@@ -203,7 +217,7 @@ void ContactSet::team_evaluate(const ParticleState& s, double dt, const TeamPart
             sum.damping += r.damping;
             sum.friction += r.friction;
         }
-        pair_partials_[pc] = sum;
+        store_partial(pair_partials_[pc], sum);
     }
 }
 
@@ -321,15 +335,16 @@ void ContactSet::chunk_loads(ParticleState& s, std::vector<Tool>& tools, std::si
             sum.friction += o.friction_power;
             tool.touching[p] = 1;
         }
-        tool_partials_[k * n_chunks_ + c] = sum;
+        store_partial(tool_partials_[k * n_chunks_ + c], sum);
     }
 }
 
 ContactStats ContactSet::finish(std::vector<Tool>& tools, double dt) {
     if (rebuild_error_) std::rethrow_exception(rebuild_error_);
     if (particles_) {
-        springs_.swap(springs_next_);  // every listed pair was evaluated in this step
-        moved_valid_ = true;           // every chunk checked after its integration (chunk_moved)
+        // every listed pair was evaluated in this step (no pairs: nothing to swap, and no store)
+        if (!springs_.empty() || !springs_next_.empty()) springs_.swap(springs_next_);
+        set_if_changed(moved_valid_, true);  // every chunk checked after its integration (chunk_moved)
     }
     ContactStats st;
     if (particles_)

@@ -88,7 +88,7 @@ class ContactSet {
 
     std::size_t neighbour_builds() const { return list_ ? list_->builds() : 0; }
     /// Rolling torques on the particles from the last step (zero without contacts).
-    const std::vector<Vec3>& rolling_torques() const { return rolling_; }
+    const AlignedVector<Vec3>& rolling_torques() const { return rolling_; }
     std::size_t pair_count() const { return list_ ? list_->pairs().size() : 0; }
 
    private:
@@ -120,9 +120,16 @@ class ContactSet {
         double power = 0, energy = 0, damping = 0, friction = 0;
         std::size_t active = 0;
     };
+    /// dst = src, without a store when they are equal (a chunk without contacts sums to zero every step)
+    static void store_partial(Partial& dst, const Partial& src) {
+        if (!(dst.force == src.force && dst.torque == src.torque && dst.power == src.power &&
+              dst.energy == src.energy && dst.damping == src.damping && dst.friction == src.friction &&
+              dst.active == src.active))
+            dst = src;
+    }
     std::vector<Partial> pair_partials_;  // per pair chunk
     std::vector<Partial> tool_partials_;  // per (tool, particle chunk): tool * n_chunks_ + chunk
-    std::vector<Vec3> rolling_;
+    AlignedVector<Vec3> rolling_;  // per particle, written by the chunk owner
     std::vector<std::uint32_t> adj_offset_, adj_entry_;  // CSR over pairs: 2*pair + side
     std::vector<std::vector<ContactPair>> tool_pairs_;
     // tool candidate lists per particle chunk (see chunk_loads)
@@ -135,7 +142,7 @@ class ContactSet {
     double tool_margin_ = 0;                   // [m] distance margin of the candidate lists
     std::vector<ToolChunk> tool_chunks_;       // tool * n_chunks_ + chunk
     std::vector<std::uint8_t> chunk_listed_;   // per chunk: candidate lists valid
-    std::vector<Vec3> x_tool_build_;           // particle positions at their chunk's list build
+    AlignedVector<Vec3> x_tool_build_;         // particle positions at their chunk's list build
     std::vector<Vec3> chunk_centre_;           // per chunk, at its build: centroid and radius about it
     std::vector<double> chunk_radius_;
     std::vector<ToolGeometry> tool_geometry_;  // geometry the lists were built for

@@ -5,6 +5,8 @@
 // set otherwise), so the rotational equation of motion has no gyroscopic term.
 #pragma once
 
+#include "core/aligned_vector.h"
+
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cstdint>
@@ -34,13 +36,14 @@ enum DofFlags : std::uint8_t {
 };
 
 struct ParticleState {
-    // hot per-step arrays
-    std::vector<Vec3> x;       ///< position of the centre [m]
-    std::vector<Vec3> v;       ///< velocity [m/s] (at the half step in the leapfrog scheme)
-    std::vector<Quat> q;       ///< orientation, body -> global, unit quaternion
-    std::vector<Vec3> w;       ///< angular velocity, global frame [rad/s]
-    std::vector<Vec3> f;       ///< accumulated force [N]
-    std::vector<Vec3> t;       ///< accumulated torque [N·m]
+    // hot per-step arrays (cache-line aligned: a team's threads integrate whole chunks of particles and
+    // must not share a line at the boundary of their parts)
+    AlignedVector<Vec3> x;  ///< position of the centre [m]
+    AlignedVector<Vec3> v;  ///< velocity [m/s] (at the half step in the leapfrog scheme)
+    AlignedVector<Quat> q;  ///< orientation, body -> global, unit quaternion
+    AlignedVector<Vec3> w;  ///< angular velocity, global frame [rad/s]
+    AlignedVector<Vec3> f;  ///< accumulated force [N]
+    AlignedVector<Vec3> t;  ///< accumulated torque [N·m]
     // per-particle constants
     std::vector<double> radius;   ///< [m]
     std::vector<double> mass;     ///< [kg]

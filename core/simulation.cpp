@@ -129,7 +129,7 @@ void Simulation::initialize() {
     energy_.initial = u0 + k0;
     energy_.bond_strain = u0;
     energy_.kinetic = k0;
-    x0_ = state.x;
+    x0_.assign(state.x.begin(), state.x.end());
     for (Tool& t : tools) {
         t.initial_com = t.pendulum.centre_of_mass;
         t.omega = t.is_pendulum ? t.pendulum.omega0 : 0.0;
@@ -301,6 +301,7 @@ void Simulation::set_team_bounds(const std::vector<double>& bounds) {
         throw std::invalid_argument("Simulation::set_team_bounds: the cuts must start at 0, end at 1, not decrease, "
                                     "and be at most " + std::to_string(TeamBarrier::kTracked + 1) + " values");
     team_bounds_ = bounds;
+    team_target_ = bounds;
     team_work_.assign(bounds.size() - 1, TeamWork{});
 }
 
@@ -312,9 +313,10 @@ void Simulation::balance_team(int nt) {
     // unit computes: results stay bitwise the same.
     const std::size_t unt = static_cast<std::size_t>(nt);
     if (nt <= 1 || nt > TeamBarrier::kTracked) return;
-    if (team_bounds_.size() != unt + 1 || team_work_.size() != unt) {
+    if (team_bounds_.size() != unt + 1 || team_work_.size() != unt || team_target_.size() != unt + 1) {
         team_bounds_.resize(unt + 1);
         for (std::size_t k = 0; k <= unt; ++k) team_bounds_[k] = static_cast<double>(k) / static_cast<double>(nt);
+        team_target_ = team_bounds_;
         team_work_.assign(unt, TeamWork{});
         return;
     }
@@ -330,15 +332,23 @@ void Simulation::balance_team(int nt) {
     const double floor = 0.2 / static_cast<double>(nt);  // no thread's share below a fifth of equal
     double acc = 0, shares[TeamBarrier::kTracked], sum = 0;
     for (std::size_t k = 0; k < unt; ++k) {
-        const double old = team_bounds_[k + 1] - team_bounds_[k];
+        const double old = team_target_[k + 1] - team_target_[k];
         shares[k] = std::max(floor, old + kGain * (speed[k] / total - old));
         sum += shares[k];
     }
     for (std::size_t k = 0; k < unt; ++k) {
-        team_bounds_[k] = acc;
+        team_target_[k] = acc;
         acc += shares[k] / sum;
     }
-    team_bounds_[unt] = 1.0;
+    team_target_[unt] = 1.0;
+    // Publish the target only when a cut has moved by 3/4 of a particle chunk: the filtered shares
+    // move a little every step, and every write of team_bounds_ costs the other threads a cache-line
+    // transfer; every chunk that changes hands moves its particles' and bonds' lines between the cores.
+    const double n_chunks = std::ceil(static_cast<double>(state.size()) / static_cast<double>(kParticleChunk));
+    bool publish = false;
+    for (std::size_t k = 1; k < unt; ++k)
+        publish = publish || std::abs(team_target_[k] - team_bounds_[k]) * n_chunks >= 0.75;
+    if (publish) std::copy(team_target_.begin(), team_target_.end(), team_bounds_.begin());
 }
 
 void Simulation::step_end() {

@@ -122,11 +122,16 @@ class Simulation {
     void integrate_range(std::size_t p0, std::size_t p1, double* sums);
     void check_blow_up(bool full);
     ContactSet contacts_;
-    ContactStats contact_stats_;
+    double dt_ = 0;
+    // from here to forces_zero_: written by thread 0 between the steps of a team, on cache lines of
+    // their own (a line the other threads read during the step would cost them a transfer from
+    // thread 0's core every step)
+    alignas(64) ContactStats contact_stats_;
     EnergyAccount energy_;
-    double time_ = 0, dt_ = 0;
+    double time_ = 0;
     std::size_t steps_ = 0;
-    std::size_t initially_broken_ = 0;
+    bool forces_zero_ = false;  // state.f / state.t were left zero by the last step
+    alignas(64) std::size_t initially_broken_ = 0;
     bool initialized_ = false;
     std::vector<Vec3> x0_;  // positions at initialisation (gravity potential reference)
     bool has_bond_damping_ = false;
@@ -134,12 +139,13 @@ class Simulation {
     std::vector<std::uint8_t> chunk_external_;  // per particle chunk: any external load (scan_external_loads)
     /// Which chunks carry external loads (state.f_external / t_external), at the start of every run().
     void scan_external_loads();
-    bool forces_zero_ = false;            // state.f / state.t were left zero by the last step
     TeamBarrier barrier_;                 // of the step's parallel region
     struct alignas(64) TeamWork {
         std::uint64_t ticks = 0;
     };
     std::vector<double> team_bounds_;    // cuts of the threads' parts (TeamPart), nt + 1 fractions
+    std::vector<double> team_target_;    // balance_team's filtered cuts (thread 0 only); published to
+                                         // team_bounds_ when a cut moves by most of a particle chunk
     std::vector<TeamWork> team_work_;    // per thread: work ticks of the last step
 };
 

@@ -25,7 +25,8 @@ void put_double(std::ostream& out, double v) {
                              " of " + what + " " + std::to_string(index));
 }
 
-void check_vec(const std::filesystem::path& file, const std::vector<Vec3>& a, const char* field) {
+template <class Vecs>
+void check_vec(const std::filesystem::path& file, const Vecs& a, const char* field) {
     for (std::size_t k = 0; k < a.size(); ++k)
         if (!a[k].allFinite()) refuse(file, "particle", k, field);
 }
@@ -55,7 +56,8 @@ void data_array(std::ostream& out, const char* type, const char* name, int compo
     out << "        </DataArray>\n";
 }
 
-void vec_array(std::ostream& out, const char* name, const std::vector<Vec3>& a) {
+template <class Vecs>
+void vec_array(std::ostream& out, const char* name, const Vecs& a) {
     data_array(out, "Float64", name, 3, a.size() * 3,
                [&](std::ostream& o, std::size_t k) { put_double(o, a[k / 3][static_cast<Eigen::Index>(k % 3)]); });
 }

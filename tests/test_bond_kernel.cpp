@@ -304,7 +304,7 @@ TEST_CASE("kernel loads are gathered into particle forces; results do not depend
         c.state.w[k] = Vec3(U(rng), U(rng), U(rng));
     }
     const std::vector<BondLoads> ref = reference_all(c, c.bonds.criterion);
-    std::vector<Vec3> f1, t1;
+    AlignedVector<Vec3> f1, t1;
     const int max_threads = omp_get_max_threads();
     for (int threads : {1, 2, 3}) {
         omp_set_num_threads(threads);

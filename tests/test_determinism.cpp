@@ -79,7 +79,7 @@ constexpr double kCrushTime = 2e-3;  // [s] plates close by 2 * 0.5 m/s * 2 ms =
                                      // all bonds that break here break before 1.5 ms
 
 struct Trace {
-    std::vector<Vec3> x, v, w;
+    AlignedVector<Vec3> x, v, w;
     std::vector<Vec3> tool_forces;  // both plates, sampled during the run
     std::vector<double> energies;   // every term of the energy account and the contact sums, sampled
     std::vector<BreakEvent> breaks;
@@ -156,7 +156,8 @@ bool same_breaks(const std::vector<BreakEvent>& a, const std::vector<BreakEvent>
     return true;
 }
 
-std::size_t count_mismatches(const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
+template <class Vecs>
+std::size_t count_mismatches(const Vecs& a, const Vecs& b) {
     if (a.size() != b.size()) return a.size() + b.size();
     std::size_t n = 0;
     for (std::size_t k = 0; k < a.size(); ++k) n += (a[k] != b[k]);  // bitwise: exact ==, no tolerance

@@ -170,7 +170,7 @@ struct Rig {
     Simulation sim;
     SpecimenInfo info;
     std::size_t press = 0;   ///< index of the moving tool
-    std::vector<Vec3> x0;    ///< particle positions at initialisation
+    AlignedVector<Vec3> x0;   ///< particle positions at initialisation
     /// Network deflection: mean downward displacement of `top` minus that of `bottom` [m].
     double deflection(const std::vector<std::uint32_t>& top, const std::vector<std::uint32_t>& bottom) const {
         auto mean_down = [&](const std::vector<std::uint32_t>& g) {

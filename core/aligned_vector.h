@@ -1,0 +1,30 @@
+// std::vector with 64-byte (cache-line) aligned storage: the engine's per-particle and per-bond arrays,
+// so that the parts of a step the threads of a team work on (whole chunks, core/contact_set.h
+// kParticleChunk) never share a cache line at their boundaries.
+#pragma once
+
+#include <cstddef>
+#include <new>
+#include <vector>
+
+namespace stalk {
+
+/// Minimal 64-byte aligned allocator.
+template <class T>
+struct CacheAlignedAllocator {
+    using value_type = T;
+    CacheAlignedAllocator() = default;
+    template <class U>
+    CacheAlignedAllocator(const CacheAlignedAllocator<U>&) {}
+    T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t(64))); }
+    void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t(64)); }
+    template <class U>
+    bool operator==(const CacheAlignedAllocator<U>&) const {
+        return true;
+    }
+};
+
+template <class T>
+using AlignedVector = std::vector<T, CacheAlignedAllocator<T>>;
+
+}  // namespace stalk
