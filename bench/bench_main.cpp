@@ -5,6 +5,11 @@
 // of steps; the same tube 4x and 16x longer; each with 1 and 2 OpenMP threads.
 // Laboratory cases: one full default test each (core/lab.h: run_bending, run_compression, run_cutting
 // with the default SpecimenSpec, MaterialSpec and protocol, whatever those defaults are), seed 1.
+// `--cpus`: the machine's own capacity first (one line, case "cpus"): the 828-sphere tube on one
+// thread pinned to each CPU the process may use in turn, and a cache-line ping-pong between the first
+// two. On a virtual machine the vCPUs need not be equal (the development VM's second vCPU was at times
+// 35 % slower than its first), and two threads cannot beat the sum of their cores' speeds: a speed-up
+// measured against the fastest core is bounded by capacity_speedup = sum of rates / fastest rate.
 // Prints one JSON line per case.
 #include "core/bond_kernel.h"
 #include "core/lab.h"
@@ -13,14 +18,18 @@
 
 #include <CLI/CLI.hpp>
 #include <omp.h>
+#include <pthread.h>
+#include <sched.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <ctime>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 using namespace stalk;
@@ -51,8 +60,9 @@ Simulation make_tube(double length_factor, std::uint64_t seed) {
     return sim;
 }
 
-void engine_case(const std::string& name, double factor, int threads, int steps, bool step_loop, int repeat,
-                 bool balance) {
+/// Runs an engine case; prints its JSON line when `print`; returns the median time per step [us].
+double engine_case(const std::string& name, double factor, int threads, int steps, bool step_loop, int repeat,
+                   bool balance, bool print = true) {
     omp_set_num_threads(threads);
     Simulation sim = make_tube(factor, 7);
     sim.options.balance_threads = balance;
@@ -80,6 +90,7 @@ void engine_case(const std::string& name, double factor, int threads, int steps,
     std::sort(sorted.begin(), sorted.end());
     const double median = sorted.size() % 2 ? sorted[sorted.size() / 2]
                                             : 0.5 * (sorted[sorted.size() / 2 - 1] + sorted[sorted.size() / 2]);
+    if (!print) return 1e6 * median / steps;
     const double bonds = static_cast<double>(sim.bonds.intact_count());
     const double pairs = static_cast<double>(sim.contact_stats().active);
     std::printf(
@@ -92,6 +103,73 @@ void engine_case(const std::string& name, double factor, int threads, int steps,
         sim.state.size() * static_cast<double>(steps) / s, bonds * steps / s, pairs * steps / s,
         1e9 * s / (bonds * steps), 1e6 * cpu / steps, to_string(bond_kernel_isa()).c_str(), step_loop ? "step" : "run",
         sim.team_bounds().size() > 1 ? sim.team_bounds()[1] : 1.0, repeat, 1e6 * median / steps);
+    std::fflush(stdout);
+    return 1e6 * median / steps;
+}
+
+bool pin_to(int cpu) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cpu, &set);
+    return pthread_setaffinity_np(pthread_self(), sizeof set, &set) == 0;
+}
+
+/// Round trip of a cache line between CPUs a and b [us]: two pinned threads take turns on one atomic.
+double ping_pong_us(int a, int b) {
+    constexpr int kRounds = 100000;
+    alignas(64) std::atomic<int> turn{0};
+    std::atomic<bool> pinned{true};
+    std::thread other([&] {
+        pinned = pinned && pin_to(b);
+        for (int i = 0; i < kRounds; ++i) {
+            while (turn.load(std::memory_order_acquire) != 2 * i + 1) {
+            }
+            turn.store(2 * i + 2, std::memory_order_release);
+        }
+    });
+    pinned = pinned && pin_to(a);
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < kRounds; ++i) {
+        turn.store(2 * i + 1, std::memory_order_release);
+        while (turn.load(std::memory_order_acquire) != 2 * i + 2) {
+        }
+    }
+    const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+    other.join();
+    return pinned ? us / kRounds : NAN;
+}
+
+/// The "cpus" line: the tube on one thread pinned to each allowed CPU, and the ping-pong. The
+/// caller's affinity is restored afterwards.
+void cpu_capacity(int steps, int repeat) {
+    cpu_set_t saved;
+    if (sched_getaffinity(0, sizeof saved, &saved) != 0) {
+        std::fprintf(stderr, "stalk_bench: --cpus: cannot read the CPU affinity\n");
+        return;
+    }
+    std::vector<int> cpus;
+    for (int c = 0; c < CPU_SETSIZE; ++c)
+        if (CPU_ISSET(c, &saved)) cpus.push_back(c);
+    std::vector<double> us;
+    for (int c : cpus) {
+        if (!pin_to(c)) {
+            us.push_back(NAN);
+            continue;
+        }
+        us.push_back(engine_case("tube", 1, 1, steps, false, repeat, true, false));
+    }
+    pthread_setaffinity_np(pthread_self(), sizeof saved, &saved);
+    double rate_sum = 0, fastest = 0;
+    for (double u : us)
+        if (u > 0) rate_sum += 1 / u, fastest = std::max(fastest, 1 / u);
+    const double rt = cpus.size() >= 2 ? ping_pong_us(cpus[0], cpus[1]) : NAN;
+    pthread_setaffinity_np(pthread_self(), sizeof saved, &saved);
+    std::printf("{\"case\":\"cpus\",\"cpus\":[");
+    for (std::size_t k = 0; k < cpus.size(); ++k) std::printf("%s%d", k ? "," : "", cpus[k]);
+    std::printf("],\"tube_us_per_step\":[");
+    for (std::size_t k = 0; k < us.size(); ++k) std::printf("%s%.3f", k ? "," : "", us[k]);
+    std::printf("],\"capacity_speedup\":%.3f,\"round_trip_us\":%.4f,\"steps\":%d,\"repeat\":%d}\n",
+                fastest > 0 ? rate_sum / fastest : NAN, rt, steps, repeat);
     std::fflush(stdout);
 }
 
@@ -150,6 +228,10 @@ int main(int argc, char** argv) {
     std::string isa;
     app.add_option("--kernel", isa, "force the bond/particle kernel variant (portable, avx2_fma, avx512; default: best)")
         ->check(CLI::IsMember({"portable", "avx2_fma", "avx512"}));
+    bool cpus = false;
+    app.add_flag("--cpus", cpus,
+                 "first measure each allowed CPU on its own (the tube, one pinned thread) and a cache-line "
+                 "round trip between the first two: one JSON line, case \"cpus\"");
     CLI11_PARSE(app, argc, argv);
     if (!isa.empty()) {
         const BondKernelIsa v = isa == "avx512"     ? BondKernelIsa::Avx512
@@ -164,6 +246,7 @@ int main(int argc, char** argv) {
     auto wanted = [&](const std::string& c) {
         return only.empty() || std::find(only.begin(), only.end(), c) != only.end();
     };
+    if (cpus) cpu_capacity(steps, repeat);
     for (int threads : thread_counts) {
         if (wanted("tube")) engine_case("tube", 1, threads, steps, step_loop, repeat, !no_balance);
         if (wanted("tube4")) engine_case("tube4", 4, threads, std::max(1, steps / 4), step_loop, repeat, !no_balance);
