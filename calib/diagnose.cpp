@@ -375,11 +375,15 @@ void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint&
         for (std::size_t k = 0; k < which.size(); ++k) {
             CandidateScore& c = cands[which[k].first];
             sizes[which[k].first].push_back(which[k].second);
-            const double gain = chi0 - left(Y[k].rowwise().mean());
+            const Eigen::VectorXd mean = Y[k].rowwise().mean();
+            const double gain = chi0 - left(mean);
             if (!c.profiled || gain > c.profile_gain) {
                 c.profiled = true;
                 c.profile_gain = gain;
                 c.profile_gamma = which[k].second;
+                const Eigen::VectorXd w = ctx.whiten(mean - m0);
+                const Eigen::VectorXd change = w - X * qr.solve(w);
+                c.profile_change.assign(change.data(), change.data() + change.size());
             }
         }
     };
@@ -420,9 +424,25 @@ void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint&
         for (std::size_t i : chosen)
             if (!cands[i].profiled) cands[i].profile_gain = -INFINITY, cands[i].profiled = true;
     }
+    // the profiled effects' changes of the data against each other (look_alikes)
     for (std::size_t i : chosen)
+        for (std::size_t j : chosen) {
+            if (i == j) continue;
+            const Eigen::Map<const Eigen::VectorXd> a(cands[i].profile_change.data(),
+                                                      static_cast<Eigen::Index>(cands[i].profile_change.size()));
+            const Eigen::Map<const Eigen::VectorXd> b(cands[j].profile_change.data(),
+                                                      static_cast<Eigen::Index>(cands[j].profile_change.size()));
+            const double na = a.norm(), nb = b.norm();
+            const double r = a.size() == b.size() && na > 0 && nb > 0 ? a.dot(b) / (na * nb) : 0.0;
+            cands[i].profile_correlation.emplace_back(cands[j].effect, r);
+        }
+    for (std::size_t i : chosen) {
+        std::string corr;
+        for (const auto& [name, r] : cands[i].profile_correlation) corr += (corr.empty() ? "" : ", ") + name + " " + fmt(r, 3);
         ctx.say("    " + cands[i].effect + ": best of the profile at gamma " + fmt(cands[i].profile_gamma) + " " +
-                effect_info(cands[i].effect).unit + ", projected chi2 lower by " + fmt(cands[i].profile_gain));
+                effect_info(cands[i].effect).unit + ", projected chi2 lower by " + fmt(cands[i].profile_gain) +
+                (corr.empty() ? "" : "; its change correlates with " + corr));
+    }
     // re-rank: the profiled (significant) ones by gain, then the rest in their order by p
     std::stable_sort(cands.begin(), cands.end(), [](const CandidateScore& a, const CandidateScore& b) {
         if (a.profiled != b.profiled) return a.profiled;

@@ -186,6 +186,14 @@ struct CandidateScore {
     bool profiled = false;
     double profile_gamma = 0;  ///< the size run with the smallest projected chi2 [effect unit]
     double profile_gain = 0;   ///< projected chi2 at gamma = 0 minus at profile_gamma: what the effect removes
+    /// The profile's best change of the whitened residual with the fitted directions projected out,
+    /// P L^-1 (ybar(profile_gamma) - ybar(0)) (profiled candidates only; not written out), and its
+    /// correlation with every other profiled candidate's (0 where either is zero). The first-order
+    /// correlation below misses effects whose linearisations differ but whose effects at the profiled
+    /// sizes do the same to the data (laboratory, hidden softening: the signatures of bond damping and
+    /// softening correlated at 0.43 while their profiles removed 61 and 52 of chi2).
+    std::vector<double> profile_change;
+    std::vector<std::pair<std::string, double>> profile_correlation;
     std::vector<double> sensitivity;  ///< d ybar / d gamma per row
     /// Correlation of this candidate's projected whitened signature w~ with every other candidate's of the
     /// round, w~_i.w~_j / (|w~_i||w~_j|) (0 for an absorbed one): near +-1 the data cannot tell the two
@@ -199,10 +207,17 @@ bool detectable_in_bounds(const CandidateScore& c);
 /// |correlation| at or above which two candidates are reported as look-alikes: the data cannot tell them
 /// apart (at 0.9 the part of one signature the other does not explain is sqrt(1 - 0.81) = 44 % of it).
 inline constexpr double kLookAlikeCorrelation = 0.9;
-/// The candidates of `c` whose signature correlation with `effect` is at least kLookAlikeCorrelation in
+/// Share of the chosen effect's profile gain another profiled effect must remove to be its look-alike: at
+/// least half of what the chosen one explains (the seed noise of the common-seed means makes gains that
+/// close unreliable: hidden softening, 52, was outbid by bond damping, 61).
+inline constexpr double kLookAlikeGainShare = 0.5;
+/// The candidates of `c` that `effect` cannot be told from: (1) whose profile correlation with it is at
+/// least kLookAlikeCorrelation and whose own profile removes at least kLookAlikeGainShare of its gain:
+/// the two effects, each at its best profiled size, change the data alike; (2) whose signature correlation with `effect`
+/// is at least kLookAlikeCorrelation in
 /// magnitude and that could explain the residual with a physical size (a one-sided effect only where
 /// correlation x score > 0: a stiffening pith is no alternative to a softening compliance however
-/// anti-correlated), most correlated first.
+/// anti-correlated). Each once (the profile's correlation where both hold), most correlated first.
 std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect);
 /// The sentence the log, the summary and the report print for a chosen effect and its look-alikes.
 std::string look_alike_note(const std::string& chosen, const std::vector<std::pair<std::string, double>>& look_alikes);

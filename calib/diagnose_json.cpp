@@ -81,6 +81,9 @@ nlohmann::json to_json(const Diagnosis& d) {
             if (r.candidates[i].profiled) {
                 cands[i]["profile_gamma"] = r.candidates[i].profile_gamma;
                 cands[i]["profile_gain"] = r.candidates[i].profile_gain;
+                nlohmann::json pc = nlohmann::json::object();
+                for (const auto& [name, v] : r.candidates[i].profile_correlation) pc[name] = v;
+                cands[i]["profile_correlation"] = pc;
             }
         }
         nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen},

@@ -233,9 +233,22 @@ bool detectable_in_bounds(const CandidateScore& c) {
 
 std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect) {
     std::vector<std::pair<std::string, double>> out;
+    auto listed = [&](const std::string& name) {
+        return std::any_of(out.begin(), out.end(), [&](const auto& o) { return o.first == name; });
+    };
+    auto removes = [&](const std::string& name, double chosen_gain) {
+        return std::any_of(c.begin(), c.end(), [&](const CandidateScore& o) {
+            return o.effect == name && o.profiled && o.profile_gain > 0 && o.profile_gain >= kLookAlikeGainShare * chosen_gain;
+        });
+    };
+    for (const CandidateScore& s : c)
+        if (s.effect == effect && s.profiled)
+            for (const auto& [name, r] : s.profile_correlation)
+                if (r >= kLookAlikeCorrelation && removes(name, s.profile_gain) && !listed(name)) out.emplace_back(name, r);
     for (const CandidateScore& s : c)
         if (s.effect == effect)
             for (const auto& [name, r] : s.correlation) {
+                if (listed(name)) continue;
                 if (std::abs(r) < kLookAlikeCorrelation) continue;
                 // The other effect explains this residual with a size of sign sign(r) sign(z): where only
                 // gamma > 0 is physical for it and that sign is negative, it is no alternative.
@@ -252,7 +265,7 @@ std::string look_alike_note(const std::string& chosen, const std::vector<std::pa
     s.precision(3);
     s << "these data cannot tell " << chosen << " from";
     for (std::size_t i = 0; i < look_alikes.size(); ++i)
-        s << (i ? ", " : " ") << look_alikes[i].first << " (signature correlation " << look_alikes[i].second << ")";
+        s << (i ? ", " : " ") << look_alikes[i].first << " (correlation " << look_alikes[i].second << ")";
     s << ": an effect of this group is present; which one rests on the model's form";
     return s.str();
 }

@@ -279,6 +279,36 @@ TEST_CASE("candidates the data cannot tell apart are reported as look-alikes", "
     }
 }
 
+TEST_CASE("profiled effects that change the data alike are reported as look-alikes", "[diagnose]") {
+    // The rule of look_alikes() on the profile (the diagnosis fills profile_change and profile_correlation):
+    // listed when the profile correlation reaches kLookAlikeCorrelation and the other effect's own
+    // profile removes at least kLookAlikeGainShare of the chosen one's gain; listed once when its
+    // signature correlation qualifies too.
+    auto cand = [](const std::string& e, bool profiled, double gain) {
+        CandidateScore c;
+        c.effect = e;
+        c.z = 5;
+        c.profiled = profiled;
+        c.profile_gain = gain;
+        return c;
+    };
+    std::vector<CandidateScore> c{cand("softening", true, 52), cand("bond_damping", true, 61), cand("seating", true, -3),
+                                  cand("compliance", true, 40), cand("gravity", false, 0)};
+    c[3].profile_gain = 20;  // compliance removes 20 of the 52: less than half, however alike (0.95)
+    c[0].profile_correlation = {{"bond_damping", 0.93}, {"seating", 0.97}, {"compliance", 0.95}};
+    c[0].correlation = {{"bond_damping", 0.43}, {"seating", 0.2}, {"compliance", 0.1}, {"gravity", 0.95}};
+    std::vector<std::pair<std::string, double>> la = look_alikes(c, "softening");
+    REQUIRE(la.size() == 2);
+    CHECK(la[0].first == "gravity");  // by its signature (0.95), most correlated first
+    CHECK(la[1].first == "bond_damping");
+    CHECK(la[1].second == 0.93);
+    // seating's profile removes nothing (gain -3): however alike its change, no alternative
+    c[0].correlation[0].second = 0.91;  // bond damping qualifies by its signature as well: listed once
+    la = look_alikes(c, "softening");
+    CHECK(std::count_if(la.begin(), la.end(), [](const auto& p) { return p.first == "bond_damping"; }) == 1);
+    CHECK(look_alike_note("softening", la).find("bond_damping (correlation 0.93)") != std::string::npos);
+}
+
 TEST_CASE("a hidden effect is ranked first, its size recovered, the error at least halved", "[diagnose]") {
     const DiagnosisModel model = synthetic_model();
     for (const auto& [name, size] : std::vector<std::pair<std::string, double>>{
@@ -329,6 +359,24 @@ TEST_CASE("a large effect whose linearisation looks like another is ranked first
     CHECK(c[0].profiled);
     CHECK(c[0].profile_gain > c[1].profile_gain);
     CHECK(c[0].rank == 1);
+    // the profiled changes against each other: symmetric, a correlation, and here (seating's curve at its
+    // size is mostly the compliance shape) above the look-alike threshold where the first-order signatures
+    // are below it (0.977 and 0.792 when written); compliance still is no look-alike: its profile removes
+    // about a third of what seating's does (8 400 against 24 500), less than kLookAlikeGainShare
+    auto corr_of = [](const CandidateScore& s, const std::string& o, bool profile) {
+        for (const auto& [name, v] : profile ? s.profile_correlation : s.correlation)
+            if (name == o) return v;
+        return std::nan("");
+    };
+    const CandidateScore& comp = c[0].effect == "compliance" ? c[0] : c[1];
+    const double r_seat = corr_of(c[0], "compliance", true), r_comp = corr_of(comp, "seating", true);
+    INFO("profile correlation " << r_seat << ", signature correlation " << corr_of(c[0], "compliance", false));
+    CHECK(r_seat == Approx(r_comp).margin(1e-12));
+    CHECK(std::abs(r_seat) <= 1.0 + 1e-12);
+    CHECK(r_seat >= kLookAlikeCorrelation);
+    CHECK(std::abs(corr_of(c[0], "compliance", false)) < kLookAlikeCorrelation);
+    CHECK(comp.profile_gain < kLookAlikeGainShare * c[0].profile_gain);
+    CHECK(d.rounds[0].chosen_look_alikes.empty());
     REQUIRE(d.found.size() == 1);
     CHECK(d.found[0] == "seating");
     // the refit starts at the profile's best size and is nonlinear: the size within 4 se (+5 %)
