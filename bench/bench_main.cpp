@@ -120,14 +120,14 @@ double ping_pong_us(int a, int b) {
     alignas(64) std::atomic<int> turn{0};
     std::atomic<bool> pinned{true};
     std::thread other([&] {
-        pinned = pinned && pin_to(b);
+        if (!pin_to(b)) pinned = false;
         for (int i = 0; i < kRounds; ++i) {
             while (turn.load(std::memory_order_acquire) != 2 * i + 1) {
             }
             turn.store(2 * i + 2, std::memory_order_release);
         }
     });
-    pinned = pinned && pin_to(a);
+    if (!pin_to(a)) pinned = false;
     const auto t0 = std::chrono::steady_clock::now();
     for (int i = 0; i < kRounds; ++i) {
         turn.store(2 * i + 1, std::memory_order_release);
@@ -164,12 +164,18 @@ void cpu_capacity(int steps, int repeat) {
         if (u > 0) rate_sum += 1 / u, fastest = std::max(fastest, 1 / u);
     const double rt = cpus.size() >= 2 ? ping_pong_us(cpus[0], cpus[1]) : NAN;
     pthread_setaffinity_np(pthread_self(), sizeof saved, &saved);
+    auto number = [](double v, int digits) {  // JSON has no NaN: null for what could not be measured
+        char b[32];
+        if (!std::isfinite(v)) return std::string("null");
+        std::snprintf(b, sizeof b, "%.*f", digits, v);
+        return std::string(b);
+    };
     std::printf("{\"case\":\"cpus\",\"cpus\":[");
     for (std::size_t k = 0; k < cpus.size(); ++k) std::printf("%s%d", k ? "," : "", cpus[k]);
     std::printf("],\"tube_us_per_step\":[");
-    for (std::size_t k = 0; k < us.size(); ++k) std::printf("%s%.3f", k ? "," : "", us[k]);
-    std::printf("],\"capacity_speedup\":%.3f,\"round_trip_us\":%.4f,\"steps\":%d,\"repeat\":%d}\n",
-                fastest > 0 ? rate_sum / fastest : NAN, rt, steps, repeat);
+    for (std::size_t k = 0; k < us.size(); ++k) std::printf("%s%s", k ? "," : "", number(us[k], 3).c_str());
+    std::printf("],\"capacity_speedup\":%s,\"round_trip_us\":%s,\"steps\":%d,\"repeat\":%d}\n",
+                number(fastest > 0 ? rate_sum / fastest : NAN, 3).c_str(), number(rt, 4).c_str(), steps, repeat);
     std::fflush(stdout);
 }
 

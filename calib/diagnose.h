@@ -217,7 +217,8 @@ inline constexpr double kLookAlikeGainShare = 0.5;
 /// is at least kLookAlikeCorrelation in
 /// magnitude and that could explain the residual with a physical size (a one-sided effect only where
 /// correlation x score > 0: a stiffening pith is no alternative to a softening compliance however
-/// anti-correlated). Each once (the profile's correlation where both hold), most correlated first.
+/// anti-correlated; first order, so no gain enters). Each once (the profile's correlation where both
+/// hold), most correlated first.
 std::vector<std::pair<std::string, double>> look_alikes(const std::vector<CandidateScore>& c, const std::string& effect);
 /// The sentence the log, the summary and the report print for a chosen effect and its look-alikes.
 std::string look_alike_note(const std::string& chosen, const std::vector<std::pair<std::string, double>>& look_alikes);

@@ -8,6 +8,7 @@
 // change it only through add(), or call invalidate() afterwards.
 #pragma once
 
+#include "core/aligned_vector.h"
 #include "core/bond_kernel.h"
 #include "core/particle_state.h"
 #include "core/team_barrier.h"
@@ -113,8 +114,6 @@ struct BondSet {
     std::vector<double> particle_damage(std::size_t n_particles) const;
 
    private:
-    template <class T>
-    using AVec = std::vector<T, CacheAlignedAllocator<T>>;
     void pack(std::size_t n_particles);
     /// Damage law on the kernel outputs of the softening bonds (serial, bond order); returns the bonds
     /// that break in this apply (brittle ones included), replacing the kernel's count.
@@ -126,10 +125,10 @@ struct BondSet {
     std::vector<std::uint8_t> packed_intact_;  // `intact` at packing time
     std::vector<std::uint32_t> slot_bond_;     // slot -> bond
     std::vector<std::int32_t> bond_slot_;      // bond -> slot, -1 if not packed
-    AVec<std::uint64_t> slot_i_, slot_j_;
-    AVec<double> in_;                           // kernel inputs (bond_kernel.h layout)
-    AVec<double> out_;                          // kernel outputs (bond_kernel.h layout)
-    AVec<double> rec_;                          // kernel loads on the particles, kBondRecord per slot
+    AlignedVector<std::uint64_t> slot_i_, slot_j_;
+    AlignedVector<double> in_;                           // kernel inputs (bond_kernel.h layout)
+    AlignedVector<double> out_;                          // kernel outputs (bond_kernel.h layout)
+    AlignedVector<double> rec_;                          // kernel loads on the particles, kBondRecord per slot
     std::vector<std::uint32_t> special_slots_;  // slots with a strength <= 0 (fixed up after the kernel)
     bool damping_ = false;                      // any bond with damping
     bool softening_ = false;                    // any bond with softening > 0

@@ -4,6 +4,7 @@
 // fixed order, so results are identical whatever the number of threads.
 #pragma once
 
+#include "core/aligned_vector.h"
 #include "core/bond_set.h"
 #include "core/hertz_mindlin.h"
 #include "core/neighbour_list.h"

@@ -301,7 +301,8 @@ void Simulation::set_team_bounds(const std::vector<double>& bounds) {
         throw std::invalid_argument("Simulation::set_team_bounds: the cuts must start at 0, end at 1, not decrease, "
                                     "and be at most " + std::to_string(TeamBarrier::kTracked + 1) + " values");
     team_bounds_ = bounds;
-    team_target_ = bounds;
+    std::copy(bounds.begin(), bounds.end(), team_target_.begin());
+    team_target_size_ = bounds.size();
     team_work_.assign(bounds.size() - 1, TeamWork{});
 }
 
@@ -313,10 +314,11 @@ void Simulation::balance_team(int nt) {
     // unit computes: results stay bitwise the same.
     const std::size_t unt = static_cast<std::size_t>(nt);
     if (nt <= 1 || nt > TeamBarrier::kTracked) return;
-    if (team_bounds_.size() != unt + 1 || team_work_.size() != unt || team_target_.size() != unt + 1) {
+    if (team_bounds_.size() != unt + 1 || team_work_.size() != unt || team_target_size_ != unt + 1) {
         team_bounds_.resize(unt + 1);
         for (std::size_t k = 0; k <= unt; ++k) team_bounds_[k] = static_cast<double>(k) / static_cast<double>(nt);
-        team_target_ = team_bounds_;
+        std::copy(team_bounds_.begin(), team_bounds_.end(), team_target_.begin());
+        team_target_size_ = unt + 1;
         team_work_.assign(unt, TeamWork{});
         return;
     }
@@ -348,7 +350,7 @@ void Simulation::balance_team(int nt) {
     bool publish = false;
     for (std::size_t k = 1; k < unt; ++k)
         publish = publish || std::abs(team_target_[k] - team_bounds_[k]) * n_chunks >= 0.75;
-    if (publish) std::copy(team_target_.begin(), team_target_.end(), team_bounds_.begin());
+    if (publish) std::copy(team_target_.begin(), team_target_.begin() + static_cast<std::ptrdiff_t>(unt + 1), team_bounds_.begin());
 }
 
 void Simulation::step_end() {

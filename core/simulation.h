@@ -13,6 +13,7 @@
 #include <functional>
 #include <stdexcept>
 #include <string>
+#include <array>
 #include <vector>
 
 namespace stalk {
@@ -123,19 +124,24 @@ class Simulation {
     void check_blow_up(bool full);
     ContactSet contacts_;
     double dt_ = 0;
-    // from here to forces_zero_: written by thread 0 between the steps of a team, on cache lines of
-    // their own (a line the other threads read during the step would cost them a transfer from
-    // thread 0's core every step)
+    // Written by thread 0 and kept off the lines the other threads read during a step (each such write
+    // would cost them a transfer from thread 0's core every step): the energy account and contact sums
+    // (also written during the step, after the bonds' failures), then, on a line of their own, time and
+    // step count (the other threads read the time in the tool contacts) and the balancer's filter state.
     alignas(64) ContactStats contact_stats_;
     EnergyAccount energy_;
-    double time_ = 0;
+    alignas(64) double time_ = 0;
     std::size_t steps_ = 0;
     bool forces_zero_ = false;  // state.f / state.t were left zero by the last step
+    // balance_team's filtered cuts (thread 0 only), published to team_bounds_ when a cut moves by most of
+    // a particle chunk; team_target_size_ values in use (0: not started)
+    alignas(64) std::array<double, TeamBarrier::kTracked + 1> team_target_{};
+    std::size_t team_target_size_ = 0;
     alignas(64) std::size_t initially_broken_ = 0;
     bool initialized_ = false;
     std::vector<Vec3> x0_;  // positions at initialisation (gravity potential reference)
     bool has_bond_damping_ = false;
-    std::vector<double, CacheAlignedAllocator<double>> integrate_sums_;  // kSums per particle chunk
+    AlignedVector<double> integrate_sums_;  // kSums per particle chunk
     std::vector<std::uint8_t> chunk_external_;  // per particle chunk: any external load (scan_external_loads)
     /// Which chunks carry external loads (state.f_external / t_external), at the start of every run().
     void scan_external_loads();
@@ -144,8 +150,6 @@ class Simulation {
         std::uint64_t ticks = 0;
     };
     std::vector<double> team_bounds_;    // cuts of the threads' parts (TeamPart), nt + 1 fractions
-    std::vector<double> team_target_;    // balance_team's filtered cuts (thread 0 only); published to
-                                         // team_bounds_ when a cut moves by most of a particle chunk
     std::vector<TeamWork> team_work_;    // per thread: work ticks of the last step
 };
 

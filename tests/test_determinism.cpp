@@ -101,7 +101,8 @@ int team_size() {
 /// How the steps are driven: Simulation::run_until (one parallel region for the run, the threads'
 /// parts balanced to their speeds), step() in a loop (a region per step), or run_until with the parts
 /// pinned to a lopsided split (thread 0 takes a fifth of every list).
-enum class Driver { Run, StepLoop, Lopsided };
+/// Rebalanced: the lopsided split as the start, balancing on (the balancer publishes new cuts during the run).
+enum class Driver { Run, StepLoop, Lopsided, Rebalanced };
 
 Trace crush(const TubeSpec& spec, int threads, Driver driver = Driver::Run) {
     const int saved = omp_get_max_threads();
@@ -109,8 +110,8 @@ Trace crush(const TubeSpec& spec, int threads, Driver driver = Driver::Run) {
     omp_set_num_threads(threads);
     REQUIRE(team_size() == threads);
     Simulation sim = make_crushed_tube(spec);
-    if (driver == Driver::Lopsided) {
-        sim.options.balance_threads = false;
+    if (driver == Driver::Lopsided || driver == Driver::Rebalanced) {
+        sim.options.balance_threads = driver == Driver::Rebalanced;
         sim.set_team_bounds({0.0, 0.2, 1.0});
     }
     sim.initialize();
@@ -137,6 +138,9 @@ Trace crush(const TubeSpec& spec, int threads, Driver driver = Driver::Run) {
         sim.run_until(kCrushTime, observe, 50);
     }
     if (driver == Driver::Lopsided) REQUIRE(sim.team_bounds() == std::vector<double>{0.0, 0.2, 1.0});
+    // thread 0 with a fifth of the work finishes first every step: the balancer moves its cut up and
+    // publishes it (at least once by 3/4 of a chunk)
+    if (driver == Driver::Rebalanced) REQUIRE(sim.team_bounds()[1] > 0.2);
     tr.x = sim.state.x;
     tr.v = sim.state.v;
     tr.w = sim.state.w;
@@ -204,6 +208,9 @@ TEST_CASE("crushing a bonded tube is bitwise identical with 1 and 2 OpenMP threa
     }
     SECTION("2 threads, one region per step") { check_same(one, crush(spec, 2, Driver::StepLoop)); }
     SECTION("2 threads, thread 0 pinned to a fifth of every list") { check_same(one, crush(spec, 2, Driver::Lopsided)); }
+    SECTION("2 threads, started at a fifth, the cuts rebalanced and republished during the run") {
+        check_same(one, crush(spec, 2, Driver::Rebalanced));
+    }
 }
 
 TEST_CASE("softening bonds and tool-only contacts give the same run on 1 and 2 threads", "[determinism][openmp]") {

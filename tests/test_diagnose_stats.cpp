@@ -359,20 +359,25 @@ TEST_CASE("a large effect whose linearisation looks like another is ranked first
     CHECK(c[0].profiled);
     CHECK(c[0].profile_gain > c[1].profile_gain);
     CHECK(c[0].rank == 1);
-    // the profiled changes against each other: symmetric, a correlation, and here (seating's curve at its
-    // size is mostly the compliance shape) above the look-alike threshold where the first-order signatures
-    // are below it (0.977 and 0.792 when written); compliance still is no look-alike: its profile removes
-    // about a third of what seating's does (8 400 against 24 500), less than kLookAlikeGainShare
+    // The profiled changes against each other. Seating's curve at its size is 256 compliance steps of the
+    // compliance shape (16 x kSeatQuad) plus 4 steps of its own: their profiled changes correlate above the
+    // look-alike threshold (0.977 when written), their first-order signatures below it (0.792). Compliance
+    // cannot reach that size inside its bound (1e-4 m/N = 50 steps of 2e-6): at 50 of the 256 steps it
+    // removes 1 - (1 - 50/256)^2 = 0.353 of what the full compliance part would (written: 8 400 against
+    // seating's 24 500, 0.343; seating's own part and the projection account for the rest), less than
+    // kLookAlikeGainShare, so it is no look-alike: inside its bound it explains a third.
     auto corr_of = [](const CandidateScore& s, const std::string& o, bool profile) {
         for (const auto& [name, v] : profile ? s.profile_correlation : s.correlation)
             if (name == o) return v;
         return std::nan("");
     };
-    const CandidateScore& comp = c[0].effect == "compliance" ? c[0] : c[1];
-    const double r_seat = corr_of(c[0], "compliance", true), r_comp = corr_of(comp, "seating", true);
-    INFO("profile correlation " << r_seat << ", signature correlation " << corr_of(c[0], "compliance", false));
-    CHECK(r_seat == Approx(r_comp).margin(1e-12));
-    CHECK(std::abs(r_seat) <= 1.0 + 1e-12);
+    const CandidateScore& comp = c[1];
+    REQUIRE(comp.effect == "compliance");
+    const double r_seat = corr_of(c[0], "compliance", true);
+    INFO("profile correlation " << r_seat << ", signature correlation " << corr_of(c[0], "compliance", false)
+                                << ", gain ratio " << comp.profile_gain / c[0].profile_gain);
+    CHECK(comp.profile_gamma == Approx(effect_info("compliance").upper));  // the profile ran up to the bound
+    CHECK(comp.profile_gain / c[0].profile_gain == Approx(1 - std::pow(1 - 50.0 / 256.0, 2)).margin(0.05));
     CHECK(r_seat >= kLookAlikeCorrelation);
     CHECK(std::abs(corr_of(c[0], "compliance", false)) < kLookAlikeCorrelation);
     CHECK(comp.profile_gain < kLookAlikeGainShare * c[0].profile_gain);
