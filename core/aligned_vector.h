@@ -27,4 +27,13 @@ struct CacheAlignedAllocator {
 template <class T>
 using AlignedVector = std::vector<T, CacheAlignedAllocator<T>>;
 
+/// field = value, without a store when they are equal. A store of an unchanged value still takes the
+/// cache line away from the other threads of a team that read it during a step: for the members thread 0
+/// rewrites between steps and the per-chunk flags and sums it reads, each would cost a transfer between
+/// the cores every step.
+template <class T, class U>
+void set_if_changed(T& field, const U& value) {
+    if (!(field == value)) field = value;
+}
+
 }  // namespace stalk

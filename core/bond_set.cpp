@@ -202,31 +202,27 @@ void BondSet::begin_apply(const ParticleState& s, int team_size) {
                   "the bond kernel reads Eigen vectors and quaternions as flat arrays");
     const std::size_t n = s.size();
     if (packed_dirty_ || packed_particles_ != n || packed_bonds_ != size() || packed_intact_ != intact) pack(n);
-    if (last_broken_energy_ != 0) last_broken_energy_ = 0;
+    set_if_changed(last_broken_energy_, 0.0);
     // (written only where it changes: the other threads of a team read these during the step, and a
     // write by thread 0 would cost each of them a cache-line transfer every step)
     const std::size_t team = static_cast<std::size_t>(std::max(1, team_size));
     if (team_broken_.size() != team) team_broken_.assign(team, TeamCount{});
-    for (TeamCount& c : team_broken_)
-        if (c.broken != 0) c.broken = 0;
-    if (softened_broken_ != 0) softened_broken_ = 0;
+    for (TeamCount& c : team_broken_) set_if_changed(c.broken, std::size_t{0});
+    set_if_changed(softened_broken_, std::size_t{0});
     BondKernelArgs& a = args_;
     // the kernel reads the particle state through these (team_apply must be given the same state)
     // and writes only the packed outputs and records
-    auto set = [](auto& field, auto value) {
-        if (field != value) field = value;
-    };
-    set(a.x, static_cast<const double*>(s.x.data()->data()));
-    set(a.q, static_cast<const double*>(s.q.data()->coeffs().data()));
-    set(a.v, static_cast<const double*>(s.v.data()->data()));
-    set(a.w, static_cast<const double*>(s.w.data()->data()));
-    set(a.pi, static_cast<const std::uint64_t*>(slot_i_.data()));
-    set(a.pj, static_cast<const std::uint64_t*>(slot_j_.data()));
-    set(a.in, static_cast<const double*>(in_.data()));
-    set(a.out, out_.data());
-    set(a.rec, rec_.data());
-    set(a.damping, damping_);
-    set(a.outer_fibre, criterion == TensionCriterion::OuterFibre);
+    set_if_changed(a.x, static_cast<const double*>(s.x.data()->data()));
+    set_if_changed(a.q, static_cast<const double*>(s.q.data()->coeffs().data()));
+    set_if_changed(a.v, static_cast<const double*>(s.v.data()->data()));
+    set_if_changed(a.w, static_cast<const double*>(s.w.data()->data()));
+    set_if_changed(a.pi, static_cast<const std::uint64_t*>(slot_i_.data()));
+    set_if_changed(a.pj, static_cast<const std::uint64_t*>(slot_j_.data()));
+    set_if_changed(a.in, static_cast<const double*>(in_.data()));
+    set_if_changed(a.out, out_.data());
+    set_if_changed(a.rec, rec_.data());
+    set_if_changed(a.damping, damping_);
+    set_if_changed(a.outer_fibre, criterion == TensionCriterion::OuterFibre);
 }
 
 bool BondSet::team_apply(ParticleState& s, const TeamPart& part, TeamBarrier& barrier, std::size_t p_begin,

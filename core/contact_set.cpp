@@ -7,16 +7,6 @@
 
 namespace stalk {
 
-namespace {
-// A store of an unchanged value still takes the cache line away from the other threads of a team, who
-// read these members during the step (prepare and finish run on thread 0 between the steps; thread 0
-// reads every chunk's flag and partial sums): each would pay a transfer between the cores every step.
-template <class T>
-void set_if_changed(T& field, const T& value) {
-    if (!(field == value)) field = value;
-}
-}  // namespace
-
 void ContactSet::setup(const ParticleState& s, const ContactMaterial& particle_material, double skin) {
     if (!(skin > 0)) throw std::invalid_argument("contact.skin must be > 0 (got " + std::to_string(skin) + ")");
     material_ = particle_material;
@@ -115,6 +105,7 @@ void ContactSet::rebuild(const ParticleState& s, const BondSet& bonds) {
 }
 
 void ContactSet::prepare(const ParticleState& s, std::vector<Tool>& tools, bool particles) {
+    // (set_if_changed: prepare and finish run on thread 0 between the steps; the others read these)
     set_if_changed(n_, s.size());
     set_if_changed(n_chunks_, (n_ + kParticleChunk - 1) / kParticleChunk);
     set_if_changed(particles_, particles && list_ != nullptr);
@@ -170,7 +161,7 @@ void ContactSet::chunk_moved(const ParticleState& s, std::size_t c) {
     if (!particles_ || list_->stale(s)) return;
     // stored only when it changes: thread 0 reads every chunk's flag in prepare()
     const std::uint8_t moved = list_->moved(s, c * kParticleChunk, std::min(n_, (c + 1) * kParticleChunk));
-    if (moved_[c].moved != moved) moved_[c].moved = moved;
+    set_if_changed(moved_[c].moved, moved);
 }
 
 void ContactSet::team_evaluate(const ParticleState& s, double dt, const TeamPart& part) {
@@ -217,7 +208,7 @@ void ContactSet::team_evaluate(const ParticleState& s, double dt, const TeamPart
             sum.damping += r.damping;
             sum.friction += r.friction;
         }
-        store_partial(pair_partials_[pc], sum);
+        set_if_changed(pair_partials_[pc], sum);  // thread 0 sums every chunk's partials
     }
 }
 
@@ -335,7 +326,7 @@ void ContactSet::chunk_loads(ParticleState& s, std::vector<Tool>& tools, std::si
             sum.friction += o.friction_power;
             tool.touching[p] = 1;
         }
-        store_partial(tool_partials_[k * n_chunks_ + c], sum);
+        set_if_changed(tool_partials_[k * n_chunks_ + c], sum);
     }
 }
 

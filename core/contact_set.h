@@ -120,14 +120,11 @@ class ContactSet {
         Vec3 force = Vec3::Zero(), torque = Vec3::Zero();  // on the tool
         double power = 0, energy = 0, damping = 0, friction = 0;
         std::size_t active = 0;
+        bool operator==(const Partial& o) const {  // (a chunk without contacts sums to zero every step)
+            return force == o.force && torque == o.torque && power == o.power && energy == o.energy &&
+                   damping == o.damping && friction == o.friction && active == o.active;
+        }
     };
-    /// dst = src, without a store when they are equal (a chunk without contacts sums to zero every step)
-    static void store_partial(Partial& dst, const Partial& src) {
-        if (!(dst.force == src.force && dst.torque == src.torque && dst.power == src.power &&
-              dst.energy == src.energy && dst.damping == src.damping && dst.friction == src.friction &&
-              dst.active == src.active))
-            dst = src;
-    }
     std::vector<Partial> pair_partials_;  // per pair chunk
     std::vector<Partial> tool_partials_;  // per (tool, particle chunk): tool * n_chunks_ + chunk
     AlignedVector<Vec3> rolling_;  // per particle, written by the chunk owner
