@@ -4,9 +4,9 @@
 
 #include "apps/config.h"
 #include "core/atomic_file.h"
+#include "temp_dir.h"
 
 #include <fstream>
-#include <random>
 #include <string>
 
 #ifndef STALK_TEST_DATA_DIR
@@ -21,14 +21,6 @@ using namespace stalk;
 namespace {
 
 fs::path fixture(const std::string& name) { return fs::path(STALK_TEST_DATA_DIR) / "configs" / name; }
-
-fs::path scratch_dir() {
-    std::random_device rd;
-    const fs::path d = fs::temp_directory_path() / ("stalk_config_" + std::to_string(rd()));
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
-}
 
 void write_text(const fs::path& p, const std::string& text) { std::ofstream(p, std::ios::binary) << text; }
 
@@ -157,7 +149,8 @@ StudyConfig all_changed() {
 }  // namespace
 
 TEST_CASE("config: defaults and round trip", "[config]") {
-    const fs::path d = scratch_dir();
+    const testing::TempDir tmp("config");
+    const fs::path& d = tmp.path;
     SECTION("no file gives the defaults") {
         const StudyConfig c = load_config({});
         CHECK(to_json(c) == to_json(StudyConfig{}));
@@ -198,7 +191,6 @@ TEST_CASE("config: defaults and round trip", "[config]") {
         CHECK(read_file(shipped) == to_json(StudyConfig{}).dump(2) + "\n");
         CHECK(to_json(load_config(shipped)) == to_json(StudyConfig{}));
     }
-    fs::remove_all(d);
 }
 
 TEST_CASE("config: a partial file keeps the other defaults", "[config]") {

@@ -8,6 +8,7 @@
 
 #include "calib/measured_data.h"
 #include "calib/measured_reference.h"
+#include "temp_dir.h"
 
 #ifndef STALK_TEST_DATA_DIR
 #error "STALK_TEST_DATA_DIR must be defined (CMake sets it to <source>/tests/data)"
@@ -22,15 +23,6 @@ namespace {
 fs::path fixture(const std::string& name) { return fs::path(STALK_TEST_DATA_DIR) / "measurements" / name; }
 
 fs::path bundled_set() { return fs::path(STALK_TEST_DATA_DIR "/../../measurements/cornstalk"); }
-
-/// Fresh empty directory under the system temp dir.
-fs::path scratch_dir(const std::string& tag) {
-    std::random_device rd;
-    const fs::path d = fs::temp_directory_path() / ("stalk_meas_" + tag + "_" + std::to_string(rd()));
-    fs::remove_all(d);
-    fs::create_directories(d);
-    return d;
-}
 
 void write_text(const fs::path& p, const std::string& text) {
     std::ofstream(p, std::ios::binary) << text;
@@ -140,7 +132,8 @@ TEST_CASE("bad curve files give their specific error", "[measurement]") {
 }
 
 TEST_CASE("header and unit variants", "[measurement]") {
-    const fs::path d = scratch_dir("variants");
+    const testing::TempDir tmp("meas_variants");
+    const fs::path& d = tmp.path;
     auto load = [&](const std::string& text, const std::string& test = "bending") {
         write_text(d / "v.csv", text);
         return load_curve_csv(d / "v.csv", CurveFormat::for_test(test));
@@ -193,7 +186,6 @@ TEST_CASE("header and unit variants", "[measurement]") {
         CHECK(p.y == std::vector<double>{0.0, 200.0});
         CHECK(p.y_sd.empty());
     }
-    fs::remove_all(d);
 }
 
 TEST_CASE("real-format export loads with SI values", "[measurement]") {
@@ -223,7 +215,8 @@ TEST_CASE("real-format export loads with SI values", "[measurement]") {
 }
 
 TEST_CASE("write_curve_csv round-trips exactly", "[measurement]") {
-    const fs::path d = scratch_dir("roundtrip");
+    const testing::TempDir tmp("meas_roundtrip");
+    const fs::path& d = tmp.path;
     SECTION("awkward numbers") {
         MeasuredCurve c;
         c.test = "bending";
@@ -262,7 +255,6 @@ TEST_CASE("write_curve_csv round-trips exactly", "[measurement]") {
         CHECK_THROWS_AS(write_curve_csv(d / "bad.csv", c), std::invalid_argument);
         CHECK_FALSE(fs::exists(d / "bad.csv"));
     }
-    fs::remove_all(d);
 }
 
 TEST_CASE("measured set: bundled cornstalk and a copy", "[measurement]") {
@@ -291,12 +283,12 @@ TEST_CASE("measured set: bundled cornstalk and a copy", "[measurement]") {
     require_same_curve(*real.bending, make_reference_bending());
     require_same_curve(*real.compression, make_reference_compression());
 
-    const fs::path d = scratch_dir("set");
+    const testing::TempDir tmp("meas_set");
+    const fs::path& d = tmp.path;
     for (const char* f : {"set.json", "bending.csv", "compression.csv"}) fs::copy_file(bundled_set() / f, d / f);
     check_set(load_measured_set(d));
     fs::remove(d / "compression.csv");
     require_set_error(d, "/tests/compression/file", "not found");
-    fs::remove_all(d);
 }
 
 TEST_CASE("bad set.json files", "[measurement]") {
