@@ -47,7 +47,14 @@ MeasuredSet data_with(const std::vector<std::pair<std::string, double>>& effects
     return make_synthetic_set(diag_lab(), s);
 }
 
-Diagnosis run(const MeasuredSet& meas, int refit_iterations = 4) {
+/// The diagnosis and its progress log (shown with a failed assertion: which round, candidate or refit
+/// went another way is then visible without a rerun, which under the sanitizers takes half an hour).
+struct LabRun {
+    Diagnosis d;
+    std::string log;
+};
+
+LabRun run(const MeasuredSet& meas, int refit_iterations = 4) {
     LabSetup lab = diag_lab();
     align_protocols(lab, meas);
     const OutputRows rows = output_rows(meas);
@@ -58,7 +65,10 @@ Diagnosis run(const MeasuredSet& meas, int refit_iterations = 4) {
     o.refit_iterations = refit_iterations;
     o.mc_draws = 4000;
     o.max_effects = 2;
-    return diagnose(model, rows, {std::log(66e6), std::log(35e6), std::log(22e6)}, o);
+    LabRun r;
+    r.d = diagnose(model, rows, {std::log(66e6), std::log(35e6), std::log(22e6)}, o,
+                   [&r](const std::string& line) { r.log += line + "\n"; });
+    return r;
 }
 
 double worst_curve_error(const FitState& s) {
@@ -72,7 +82,8 @@ double worst_curve_error(const FitState& s) {
 
 TEST_CASE("hidden machine compliance is found, sized and removes at least half the error", "[diagnose][lab]") {
     const double truth = 5e-6;  // m/N: the 40 mm specimen's own compliance is about 7e-6 m/N
-    const Diagnosis d = run(data_with({{"compliance", truth}}, 11));
+    const auto [d, log] = run(data_with({{"compliance", truth}}, 11));
+    INFO(log);
     REQUIRE(!d.rounds.empty());
     CHECK(d.rounds[0].candidates.front().effect == "compliance");
     REQUIRE(!d.found.empty());
@@ -88,8 +99,8 @@ TEST_CASE("a hidden seating offset is ranked first by its profile, found, sized 
     // against 9.5 in the example study); the profile runs both and ranks seating first. Six refit
     // iterations: with four the refit stopped at chi2 250 over 31 rows and the curves did not halve.
     const double truth = 6e-4;  // m
-    const Diagnosis d = run(data_with({{"seating", truth}}, 14), 6);
-    INFO(d.conclusion);
+    const auto [d, log] = run(data_with({{"seating", truth}}, 14), 6);
+    INFO(log);
     REQUIRE(!d.rounds.empty());
     CHECK(d.rounds[0].candidates.front().effect == "seating");
     CHECK(d.rounds[0].candidates.front().profiled);
@@ -106,8 +117,8 @@ TEST_CASE("hidden bond softening is found, sized and halves the error", "[diagno
     // after the peak and in the cutting work, so its first-order signature at the old screening step
     // (0.5) was lost in the breakage noise (t 0.57 in the example study); at the step of 2 it is found
     const double truth = 10.0;
-    const Diagnosis d = run(data_with({{"softening", truth}}, 15), 6);
-    INFO(d.conclusion);
+    const auto [d, log] = run(data_with({{"softening", truth}}, 15), 6);
+    INFO(log);
     REQUIRE(!d.rounds.empty());
     CHECK(d.rounds[0].candidates.front().effect == "softening");
     REQUIRE(!d.found.empty());
@@ -119,8 +130,8 @@ TEST_CASE("hidden bond softening is found, sized and halves the error", "[diagno
 }
 
 TEST_CASE("two hidden effects (compliance and pith core) are both found", "[diagnose][lab]") {
-    const Diagnosis d = run(data_with({{"compliance", 5e-6}, {"pith", 0.06}}, 12));
-    INFO(d.conclusion);
+    const auto [d, log] = run(data_with({{"compliance", 5e-6}, {"pith", 0.06}}, 12));
+    INFO(log);
     REQUIRE(d.found.size() == 2);
     CHECK(std::find(d.found.begin(), d.found.end(), "compliance") != d.found.end());
     CHECK(std::find(d.found.begin(), d.found.end(), "pith") != d.found.end());
@@ -132,8 +143,8 @@ TEST_CASE("seating and compliance hidden together are both found (the other orde
     // for a true 6e-4 m); the second round's scores are then not significant against the inflated noise
     // level, the remainder is, and the refit from the split start (seating halved, compliance doubled)
     // finds both (DiagnoseOptions::continue_on_structure, DiagnosisRound::split_start).
-    const Diagnosis d = run(data_with({{"compliance", 5e-6}, {"seating", 6e-4}}, 14));
-    INFO(d.conclusion);
+    const auto [d, log] = run(data_with({{"compliance", 5e-6}, {"seating", 6e-4}}, 14));
+    INFO(log);
     REQUIRE(d.found.size() == 2);
     CHECK(std::find(d.found.begin(), d.found.end(), "compliance") != d.found.end());
     CHECK(std::find(d.found.begin(), d.found.end(), "seating") != d.found.end());
@@ -141,8 +152,8 @@ TEST_CASE("seating and compliance hidden together are both found (the other orde
 }
 
 TEST_CASE("null data: no effect is claimed", "[diagnose][lab]") {
-    const Diagnosis d = run(data_with({}, 13));
-    INFO(d.conclusion);
+    const auto [d, log] = run(data_with({}, 13));
+    INFO(log);
     CHECK(d.found.empty());
     CHECK(d.conclusion == "no effect found");
 }
