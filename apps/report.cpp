@@ -301,12 +301,21 @@ int cmd_report(const ReportArgs& a) {
                 for (const json& a : r.at("look_alikes")) la.emplace_back(a.at("effect").get<std::string>(), a.at("correlation").get<double>());
                 md << look_alike_note(r.at("chosen").get<std::string>(), la) << ".\n\n";
             }
-            if (r.contains("delta_bic"))
+            if (r.contains("delta_bic")) {
+                const bool held = !r.contains("holdout") || r.at("holdout").at("passed").get<bool>();
                 md << "Refit" << (r.value("split_start", false) ? " (the split start won: earlier effects halved, this one doubled)" : "")
-                   << ": delta BIC " << r.at("delta_bic").get<double>() << (r.at("confirmed").get<bool>()        ? " (confirmed)"
+                   << ": delta BIC " << r.at("delta_bic").get<double>()
+                   << (r.value("reference", "before") == "base_refitted" ? " against the refitted point without it" : "")
+                   << (r.at("confirmed").get<bool>()        ? " (confirmed)"
                        : !r.value("error_improved", true) ? " (not confirmed: the geometric mean of the errors of the tests it acts on rises)"
                        : !(r.at("delta_bic").get<double>() < 0) ? " (not confirmed: BIC)"
-                                                                : " (not confirmed: the fitted size is not resolved)") << "\n\n";
+                       : !held                                   ? " (not confirmed: the gain does not hold on the held-out seeds)"
+                                                                : " (not confirmed: the fitted size is not resolved)");
+                if (r.contains("holdout"))
+                    md << "; on the held-out seeds chi2 " << r.at("holdout").at("chi2_reference").get<double>() << " -> "
+                       << r.at("holdout").at("chi2_after").get<double>() << ", delta BIC " << r.at("holdout").at("delta_bic").get<double>();
+                md << "\n\n";
+            }
         }
         for (const fs::path& png : {dir / "plots" / "diagnosis_residual_bending.png", dir / "plots" / "diagnosis_overlay_bending.png",
                                     dir / "plots" / "diagnosis_residual_compression.png", dir / "plots" / "diagnosis_overlay_compression.png"})

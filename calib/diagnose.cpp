@@ -16,6 +16,7 @@ namespace stalk {
 
 namespace {
 constexpr std::uint64_t kNoiseTag = 0xD1A6;
+constexpr std::uint64_t kHoldoutTag = 0xD1A7;
 
 std::string fmt(double v, int prec = 4) {
     std::ostringstream s;
@@ -486,6 +487,7 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
 
     // 1. noise: the model's seed covariance at the starting point from a separate ensemble
     for (int k = 0; k < opt.noise_members; ++k) d.noise_seeds.push_back(derive_seed(opt.noise_base_seed, static_cast<std::uint64_t>(k), kNoiseTag));
+    for (std::size_t k = 0; opt.holdout && k < opt.seeds.size(); ++k) d.holdout_seeds.push_back(derive_seed(opt.noise_base_seed, k, kHoldoutTag));
     ctx.say("noise ensemble: " + std::to_string(opt.noise_members) + " seeds at the calibrated point");
     const Eigen::MatrixXd noise = model.run({ModelPoint{theta0, {}}}, d.noise_seeds)[0];
     ctx.evaluations += 1;
@@ -630,16 +632,53 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
                 ctx.say(std::string("    the split start failed (the first start stands): ") + e.what());
             }
         }
+        {
+            // the refitted point without the new effect (DiagnosisRound::base_refitted)
+            ModelPoint kept = point_of(R.after);
+            kept.effects.pop_back();
+            std::vector<double> se = R.after.gamma_se;
+            se.resize(kept.effects.size());
+            R.base_refitted = ctx.state(kept, se);
+            R.base_refitted_run = true;
+            if (R.base_refitted.chi2 < R.before.chi2)
+                ctx.say("  the refitted point without " + top.effect + ": chi2 " + fmt(R.base_refitted.chi2) + " (the reference: the " +
+                        (base.effects.empty() ? std::string("strengths") : std::string("strengths and earlier effects")) +
+                        " improved too)");
+        }
         confirm(R, opt.alpha);
+        if (R.confirmed && opt.holdout) {
+            // the gain on seeds the fit never saw (DiagnoseOptions::holdout)
+            R.holdout_run = true;
+            ctx.evaluations += 2;
+            try {
+                const std::vector<Eigen::MatrixXd> H = model.run({point_of(R.reference()), point_of(R.after)}, d.holdout_seeds);
+                R.holdout_chi2_reference = ctx.whiten(H[0].rowwise().mean() - ctx.ym).squaredNorm();
+                R.holdout_chi2_after = ctx.whiten(H[1].rowwise().mean() - ctx.ym).squaredNorm();
+            } catch (const std::runtime_error& e) {  // a point that blows up on other seeds is not confirmed
+                ctx.say(std::string("  a held-out run failed: ") + e.what());
+                R.holdout_chi2_reference = 0;
+                R.holdout_chi2_after = INFINITY;
+            }
+            confirm(R, opt.alpha);
+            ctx.say("  on " + std::to_string(d.holdout_seeds.size()) + " held-out seeds: chi2 " + fmt(R.holdout_chi2_reference) +
+                    " -> " + fmt(R.holdout_chi2_after) + ", dBIC " + fmt(R.holdout_delta_bic) +
+                    (R.holdout_passed ? "" : " (the gain does not hold on other seeds)"));
+        }
+        const FitState& ref = R.reference();
         ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
-                info.unit + ", chi2 " + fmt(R.before.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
-                ", error (geometric mean over " + info.acts_on + ") " + fmt(R.before.geometric_error(info.acts_on)) +
+                info.unit + ", chi2 " + fmt(ref.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
+                ", error (geometric mean over " + info.acts_on + ") " + fmt(ref.geometric_error(info.acts_on)) +
                 " -> " + fmt(R.after.geometric_error(info.acts_on)) +
                 (R.confirmed              ? " (confirmed)"
                  : !R.error_improved      ? " (not confirmed: the error rises)"
                  : !(R.delta_bic < 0)     ? " (not confirmed: BIC)"
+                 : !R.holdout_passed      ? " (not confirmed: not on the held-out seeds)"
                                           : " (not confirmed: the size is not resolved)"));
         const bool confirmed = R.confirmed;
+        if (!confirmed && &ref == &R.base_refitted) {
+            current = R.base_refitted;
+            ctx.say("  the base model becomes the refitted point without " + top.effect + " (chi2 " + fmt(current.chi2) + ")");
+        }
         if (confirmed) {
             current = R.after;
             d.found.push_back(top.effect);

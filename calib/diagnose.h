@@ -125,6 +125,12 @@ struct DiagnoseOptions {
     /// at alpha: the first effect's nonlinear misfit inflates the noise level the scores are tested
     /// against and can hide a second effect. The refit, BIC and error rules decide as in any round.
     bool continue_on_structure = true;
+    /// Confirm an effect only if its gain holds on fresh seeds: the base and the refitted point run
+    /// again on as many seeds as `seeds`, none of them used in the fit (derive_seed(noise_base_seed, k,
+    /// holdout tag)), and BIC must fall there too. A refit over the common seeds can buy chi2 with an
+    /// effect that only reshuffles their breakage (its screening run flagged "not resolved"); on other
+    /// seeds that gain is gone. Costs two model points per confirmed round.
+    bool holdout = true;
     int mc_draws = 20000;                       ///< draws of the family-wise adjustment
     std::uint64_t mc_seed = 1;                  ///< its generator seed (round r uses derive_seed(mc_seed, r))
 };
@@ -246,7 +252,19 @@ struct DiagnosisRound {
     /// The refit that won started from the split point (earlier effects halved, this one doubled), not
     /// from the earlier effects' sizes (rounds after the first run both).
     bool split_start = false;
-    bool confirmed = false;    ///< delta_bic < 0, error_improved and size_resolved
+    /// The refitted point without the new effect (its other parameters as refitted, one model point):
+    /// part of a refit's gain can be the old parameters' own convergence (hidden softening, sanitizer
+    /// build: compliance refitted to 6.8e-8 +- 7.8e-8 m/N, nothing, while chi2 fell 76 -> 10 through the
+    /// strengths and softening), and that part is not the new effect's. reference() is what the round is
+    /// judged against; an effect not confirmed against a better base_refitted leaves that as the base.
+    FitState base_refitted;
+    bool base_refitted_run = false;
+    const FitState& reference() const { return base_refitted_run && base_refitted.chi2 < before.chi2 ? base_refitted : before; }
+    /// DiagnoseOptions::holdout: chi2 of reference() and after on the held-out seeds, and their BIC difference
+    bool holdout_run = false;
+    double holdout_chi2_reference = 0, holdout_chi2_after = 0, holdout_delta_bic = 0;
+    bool holdout_passed = true;  ///< not run, or holdout_delta_bic < 0
+    bool confirmed = false;    ///< against reference(): delta_bic < 0, error_improved, size_resolved and holdout_passed
     bool error_improved = false;  ///< geometric_error over the chosen effect's tests does not rise
     bool size_resolved = false;   ///< |gamma| / gamma_se beyond the normal quantile of alpha
     double delta_bic = 0, delta_aic = 0;
@@ -259,6 +277,7 @@ struct Diagnosis {
     Eigen::MatrixXd sigma;     ///< noise covariance Sigma
     double shrinkage = 0;      ///< Schaefer-Strimmer intensity of C
     std::vector<std::uint64_t> noise_seeds;
+    std::vector<std::uint64_t> holdout_seeds;  ///< DiagnoseOptions::holdout
     FitState calibrated;       ///< at theta0: the calibrated model, as given
     FitState polished;         ///< the polish refit (DiagnoseOptions::polish), accepted or not
     bool polish_accepted = false;  ///< the polished point became the base model (geometric error <= polish_tolerance x the calibrated one)

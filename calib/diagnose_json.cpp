@@ -17,6 +17,7 @@ nlohmann::json to_json(const DiagnoseOptions& o) {
             {"polish", o.polish},
             {"polish_tolerance", o.polish_tolerance},
             {"continue_on_structure", o.continue_on_structure},
+            {"holdout", o.holdout},
             {"profile_points", o.profile_points},
             {"profile_candidates", o.profile_candidates},
             {"profile_expand", o.profile_expand},
@@ -93,6 +94,13 @@ nlohmann::json to_json(const Diagnosis& d) {
             for (const auto& [name, v] : r.chosen_look_alikes) la.push_back({{"effect", name}, {"correlation", v}});
             jr["look_alikes"] = la;
             jr["after"] = state_json(r.after, names);
+            if (r.base_refitted_run) {
+                jr["base_refitted"] = state_json(r.base_refitted, names);
+                jr["reference"] = &r.reference() == &r.base_refitted ? "base_refitted" : "before";
+            }
+            if (r.holdout_run)
+                jr["holdout"] = {{"chi2_reference", r.holdout_chi2_reference}, {"chi2_after", r.holdout_chi2_after},
+                                 {"delta_bic", r.holdout_delta_bic}, {"passed", r.holdout_passed}};
             jr["delta_bic"] = r.delta_bic;
             jr["delta_aic"] = r.delta_aic;
             jr["confirmed"] = r.confirmed;
@@ -121,6 +129,7 @@ nlohmann::json to_json(const Diagnosis& d) {
                   {"state", state_json(d.polished, names)}};
     return {{"options", to_json(d.options)},
             {"polish", polish},
+            {"holdout_seeds", d.holdout_seeds},
             {"noise", {{"seeds", d.noise_seeds}, {"shrinkage", d.shrinkage},
                        {"model", "Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)"}}},
             {"rows", rows},

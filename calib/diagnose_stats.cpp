@@ -294,8 +294,9 @@ double FitState::geometric_error(const std::string& acts_on) const {
 }
 
 void confirm(DiagnosisRound& r, double alpha) {
-    r.delta_bic = r.after.bic - r.before.bic;
-    r.delta_aic = r.after.aic - r.before.aic;
+    const FitState& ref = r.reference();
+    r.delta_bic = r.after.bic - ref.bic;
+    r.delta_aic = r.after.aic - ref.aic;
     // The geometric mean of the per-test errors must not rise: each test counts once and in relative
     // terms. The errors mix NRMSE (about 0.1) and the cutting z (about 1-5): an RMS over them (the
     // rule before) was the cutting row's verdict alone and vetoed a refit that brought both curves
@@ -309,7 +310,7 @@ void confirm(DiagnosisRound& r, double alpha) {
     // moved the cutting work from 0.04 to 7.7 sd; the pith, found next, brought it back). The report
     // shows every test before and after.
     const std::string acts_on = r.chosen.empty() ? std::string() : effect_info(r.chosen).acts_on;
-    r.error_improved = r.after.geometric_error(acts_on) <= r.before.geometric_error(acts_on);
+    r.error_improved = r.after.geometric_error(acts_on) <= ref.geometric_error(acts_on);
     // The fitted size must be resolved: |gamma| / se beyond the normal quantile of alpha (one-sided when
     // only gamma > 0 is physical), the Wald form of the score test that chose it. A refit can lower BIC
     // by fitting the fixed seed noise of the common seeds with a size it cannot resolve (session 6: a
@@ -321,7 +322,15 @@ void confirm(DiagnosisRound& r, double alpha) {
         const double zq = gsl_cdf_ugaussian_Qinv(one ? alpha : 0.5 * alpha);
         r.size_resolved = se > 0 ? (one ? g : std::abs(g)) > zq * se : g != 0;
     }
-    r.confirmed = r.delta_bic < 0 && r.error_improved && r.size_resolved;
+    // the gain on the held-out seeds (DiagnoseOptions::holdout), in the same BIC form
+    r.holdout_passed = true;
+    if (r.holdout_run) {
+        const double n = ref.n;
+        r.holdout_delta_bic = n * std::log(std::max(r.holdout_chi2_after, 1e-300) / std::max(r.holdout_chi2_reference, 1e-300)) +
+                              (r.after.k - ref.k) * std::log(n);
+        r.holdout_passed = r.holdout_delta_bic < 0;
+    }
+    r.confirmed = r.delta_bic < 0 && r.error_improved && r.size_resolved && r.holdout_passed;
 }
 
 }  // namespace stalk

@@ -137,6 +137,7 @@ StudyConfig all_changed() {
     g.polish = false;
     g.polish_tolerance = 2.5;
     g.continue_on_structure = false;
+    g.holdout = false;
     g.profile_points = 5;
     g.profile_candidates = 3;
     g.profile_expand = 1;  // default 2

@@ -516,6 +516,80 @@ TEST_CASE("an effect is confirmed only when BIC falls and the per-test error doe
     CHECK(r.before.geometric_error() == Approx(std::cbrt(0.3 * 0.4 * 5.0)).epsilon(1e-14));
 }
 
+TEST_CASE("an effect is judged against its refitted point without it when that fits better", "[diagnose]") {
+    auto state = [](double chi2, double bic, double e_bend, double e_comp, double e_cut) {
+        FitState s;
+        s.chi2 = chi2;
+        s.bic = bic;
+        s.aic = bic - 1;
+        s.errors = {TestError{"bending", e_bend}, TestError{"compression", e_comp}, TestError{"cutting", e_cut}};
+        return s;
+    };
+    DiagnosisRound r;
+    r.chosen = "tool_friction";
+    r.before = state(76.2, 100.0, 0.10, 0.10, 1.0);
+    r.after = state(10.3, 60.0, 0.08, 0.08, 0.9);  // BIC -40 against before
+    r.after.effects = {"tool_friction"};
+    r.after.gamma = {0.12};
+    r.after.gamma_se = {0.05};
+    confirm(r);
+    CHECK(r.confirmed);
+    CHECK(&r.reference() == &r.before);  // not run
+    // without the effect the refitted point has chi2 10.6 (BIC 58): the gain was the old parameters'
+    // convergence, and the effect's parameter no longer pays (+2)
+    r.base_refitted = state(10.6, 58.0, 0.08, 0.09, 0.9);
+    r.base_refitted_run = true;
+    confirm(r);
+    CHECK(&r.reference() == &r.base_refitted);
+    CHECK(r.delta_bic == 2.0);
+    CHECK_FALSE(r.confirmed);
+    // a refitted point that is worse without the effect (the effect carries the gain) is not the reference
+    r.base_refitted = state(90.0, 105.0, 0.2, 0.2, 2.0);
+    confirm(r);
+    CHECK(&r.reference() == &r.before);
+    CHECK(r.delta_bic == -40.0);
+    CHECK(r.confirmed);
+    // the error rule is judged against the reference too: (0.05 0.05 0.5)^(1/3) = 0.1357 is below
+    // after's (0.08 0.08 0.9)^(1/3) = 0.1931
+    r.base_refitted = state(20.0, 55.0, 0.05, 0.05, 0.5);
+    confirm(r);
+    CHECK(r.delta_bic == 5.0);
+    CHECK_FALSE(r.error_improved);
+    CHECK_FALSE(r.confirmed);
+}
+
+TEST_CASE("an effect is confirmed only if its gain holds on the held-out seeds", "[diagnose]") {
+    DiagnosisRound r;
+    r.chosen = "tool_friction";
+    r.before.n = 31;
+    r.before.k = 4;
+    r.before.bic = 100;
+    r.before.errors = {TestError{"bending", 0.1}};
+    r.after = r.before;
+    r.after.k = 5;
+    r.after.bic = 88;
+    r.after.errors = {TestError{"bending", 0.08}};
+    r.after.effects = {"tool_friction"};
+    r.after.gamma = {0.12};
+    r.after.gamma_se = {0.05};
+    confirm(r);
+    REQUIRE(r.confirmed);
+    // held out: chi2 30 -> 27, BIC 31 ln(27/30) + ln 31 = -3.266 + 3.434 = +0.168: the gain of 3 does not
+    // pay for the parameter (it needs chi2 below 30 / 31^(1/31) = 26.82)
+    r.holdout_run = true;
+    r.holdout_chi2_reference = 30;
+    r.holdout_chi2_after = 27;
+    confirm(r);
+    CHECK(r.holdout_delta_bic == Approx(31 * std::log(0.9) + std::log(31.0)).epsilon(1e-12));
+    CHECK(r.holdout_delta_bic > 0);
+    CHECK_FALSE(r.holdout_passed);
+    CHECK_FALSE(r.confirmed);
+    r.holdout_chi2_after = 26.7;
+    confirm(r);
+    CHECK(r.holdout_passed);
+    CHECK(r.confirmed);
+}
+
 TEST_CASE("an effect hidden at its detection limit is detected about half the time", "[diagnose]") {
     // Linear model y = J beta + gamma S_0 + e, e ~ N(0, I), three candidates. The detection limit of
     // candidate 0 is read from a null draw; hidden at that size, the family-wise test (p_adjusted <
