@@ -311,9 +311,14 @@ int cmd_report(const ReportArgs& a) {
                        : !(r.at("delta_bic").get<double>() < 0) ? " (not confirmed: BIC)"
                        : !held                                   ? " (not confirmed: the gain does not hold on the held-out seeds)"
                                                                 : " (not confirmed: the fitted size is not resolved)");
-                if (r.contains("holdout"))
-                    md << "; on the held-out seeds chi2 " << r.at("holdout").at("chi2_reference").get<double>() << " -> "
-                       << r.at("holdout").at("chi2_after").get<double>() << ", delta BIC " << r.at("holdout").at("delta_bic").get<double>();
+                if (r.contains("holdout")) {
+                    const json& h = r.at("holdout");
+                    if (h.value("failed", false) || !h.at("delta_bic").is_number())
+                        md << "; the held-out run failed";
+                    else
+                        md << "; on the held-out seeds chi2 " << h.at("chi2_reference").get<double>() << " -> "
+                           << h.at("chi2_after").get<double>() << ", delta BIC " << h.at("delta_bic").get<double>();
+                }
                 md << "\n\n";
             }
         }

@@ -636,11 +636,15 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
             // the refitted point without the new effect (DiagnosisRound::base_refitted)
             ModelPoint kept = point_of(R.after);
             kept.effects.pop_back();
-            std::vector<double> se = R.after.gamma_se;
+            std::vector<double> se = R.after.gamma_se;  // the earlier effects' se as fitted with the new one
             se.resize(kept.effects.size());
-            R.base_refitted = ctx.state(kept, se);
-            R.base_refitted_run = true;
-            if (R.base_refitted.chi2 < R.before.chi2)
+            try {
+                R.base_refitted = ctx.state(kept, se);
+                R.base_refitted_run = true;
+            } catch (const std::runtime_error& e) {  // the reference stays the base
+                ctx.say(std::string("  the refitted point without ") + top.effect + " failed: " + e.what());
+            }
+            if (&R.reference() == &R.base_refitted)
                 ctx.say("  the refitted point without " + top.effect + ": chi2 " + fmt(R.base_refitted.chi2) + " (the reference: the " +
                         (base.effects.empty() ? std::string("strengths") : std::string("strengths and earlier effects")) +
                         " improved too)");
@@ -655,9 +659,9 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
                 R.holdout_chi2_reference = ctx.whiten(H[0].rowwise().mean() - ctx.ym).squaredNorm();
                 R.holdout_chi2_after = ctx.whiten(H[1].rowwise().mean() - ctx.ym).squaredNorm();
             } catch (const std::runtime_error& e) {  // a point that blows up on other seeds is not confirmed
-                ctx.say(std::string("  a held-out run failed: ") + e.what());
-                R.holdout_chi2_reference = 0;
-                R.holdout_chi2_after = INFINITY;
+                ctx.say(std::string("  a held-out run failed (not confirmed): ") + e.what());
+                R.holdout_failed = true;
+                R.holdout_chi2_reference = R.holdout_chi2_after = NAN;
             }
             confirm(R, opt.alpha);
             ctx.say("  on " + std::to_string(d.holdout_seeds.size()) + " held-out seeds: chi2 " + fmt(R.holdout_chi2_reference) +

@@ -259,11 +259,15 @@ struct DiagnosisRound {
     /// judged against; an effect not confirmed against a better base_refitted leaves that as the base.
     FitState base_refitted;
     bool base_refitted_run = false;
-    const FitState& reference() const { return base_refitted_run && base_refitted.chi2 < before.chi2 ? base_refitted : before; }
+    /// base_refitted when it was run and is better than before in chi2 and in the error rule's measure
+    /// (geometric error over the chosen effect's tests): a point that buys chi2 with curves further from
+    /// the data would loosen the error rule, and as the base it would be a polish keep_polish refuses.
+    const FitState& reference() const;
     /// DiagnoseOptions::holdout: chi2 of reference() and after on the held-out seeds, and their BIC difference
     bool holdout_run = false;
     double holdout_chi2_reference = 0, holdout_chi2_after = 0, holdout_delta_bic = 0;
-    bool holdout_passed = true;  ///< not run, or holdout_delta_bic < 0
+    bool holdout_failed = false;  ///< a held-out run failed (blew up): not confirmed, the chi2s are NaN
+    bool holdout_passed = true;  ///< not run, or run and holdout_delta_bic < 0
     bool confirmed = false;    ///< against reference(): delta_bic < 0, error_improved, size_resolved and holdout_passed
     bool error_improved = false;  ///< geometric_error over the chosen effect's tests does not rise
     bool size_resolved = false;   ///< |gamma| / gamma_se beyond the normal quantile of alpha

@@ -99,8 +99,10 @@ nlohmann::json to_json(const Diagnosis& d) {
                 jr["reference"] = &r.reference() == &r.base_refitted ? "base_refitted" : "before";
             }
             if (r.holdout_run)
-                jr["holdout"] = {{"chi2_reference", r.holdout_chi2_reference}, {"chi2_after", r.holdout_chi2_after},
-                                 {"delta_bic", r.holdout_delta_bic}, {"passed", r.holdout_passed}};
+                jr["holdout"] = {{"chi2_reference", r.holdout_failed ? nlohmann::json() : nlohmann::json(r.holdout_chi2_reference)},
+                                 {"chi2_after", r.holdout_failed ? nlohmann::json() : nlohmann::json(r.holdout_chi2_after)},
+                                 {"delta_bic", r.holdout_failed ? nlohmann::json() : nlohmann::json(r.holdout_delta_bic)},
+                                 {"failed", r.holdout_failed}, {"passed", r.holdout_passed}};
             jr["delta_bic"] = r.delta_bic;
             jr["delta_aic"] = r.delta_aic;
             jr["confirmed"] = r.confirmed;

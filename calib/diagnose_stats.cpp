@@ -293,6 +293,12 @@ double FitState::geometric_error(const std::string& acts_on) const {
     return n == 0 ? 0.0 : std::exp(s / n);
 }
 
+const FitState& DiagnosisRound::reference() const {
+    if (!base_refitted_run || !(base_refitted.chi2 < before.chi2)) return before;
+    const std::string acts_on = chosen.empty() ? std::string() : effect_info(chosen).acts_on;
+    return base_refitted.geometric_error(acts_on) <= before.geometric_error(acts_on) ? base_refitted : before;
+}
+
 void confirm(DiagnosisRound& r, double alpha) {
     const FitState& ref = r.reference();
     r.delta_bic = r.after.bic - ref.bic;
@@ -324,7 +330,10 @@ void confirm(DiagnosisRound& r, double alpha) {
     }
     // the gain on the held-out seeds (DiagnoseOptions::holdout), in the same BIC form
     r.holdout_passed = true;
-    if (r.holdout_run) {
+    if (r.holdout_run && r.holdout_failed) {
+        r.holdout_delta_bic = NAN;
+        r.holdout_passed = false;
+    } else if (r.holdout_run) {
         const double n = ref.n;
         r.holdout_delta_bic = n * std::log(std::max(r.holdout_chi2_after, 1e-300) / std::max(r.holdout_chi2_reference, 1e-300)) +
                               (r.after.k - ref.k) * std::log(n);

@@ -556,6 +556,13 @@ TEST_CASE("an effect is judged against its refitted point without it when that f
     CHECK(r.delta_bic == 5.0);
     CHECK_FALSE(r.error_improved);
     CHECK_FALSE(r.confirmed);
+    // lower chi2 but curves further from the data, (0.2 0.2 1.5)^(1/3) = 0.3915 against before's
+    // (0.1 0.1 1)^(1/3) = 0.2154: not the reference (it would loosen the error rule)
+    r.base_refitted = state(20.0, 55.0, 0.2, 0.2, 1.5);
+    confirm(r);
+    CHECK(&r.reference() == &r.before);
+    CHECK(r.delta_bic == -40.0);
+    CHECK(r.confirmed);
 }
 
 TEST_CASE("an effect is confirmed only if its gain holds on the held-out seeds", "[diagnose]") {
@@ -588,6 +595,12 @@ TEST_CASE("an effect is confirmed only if its gain holds on the held-out seeds",
     confirm(r);
     CHECK(r.holdout_passed);
     CHECK(r.confirmed);
+    // a held-out run that failed (blew up) does not confirm
+    r.holdout_failed = true;
+    confirm(r);
+    CHECK_FALSE(r.holdout_passed);
+    CHECK(std::isnan(r.holdout_delta_bic));
+    CHECK_FALSE(r.confirmed);
 }
 
 TEST_CASE("an effect hidden at its detection limit is detected about half the time", "[diagnose]") {
