@@ -460,6 +460,48 @@ ModelPoint point_of(const FitState& s) {
     return p;
 }
 
+/// Confirmation of a round whose refit is in R.after: the refitted point without the new effect
+/// (DiagnosisRound::base_refitted), confirm(), and the held-out seeds when it confirms (DiagnoseOptions::holdout).
+void judge_round(Context& ctx, DiagnosisRound& R, const std::string& effect, bool earlier_effects,
+                 const std::vector<std::uint64_t>& holdout_seeds) {
+    {
+        // the refitted point without the new effect (DiagnosisRound::base_refitted)
+        ModelPoint kept = point_of(R.after);
+        kept.effects.pop_back();
+        std::vector<double> se = R.after.gamma_se;  // the earlier effects' se as fitted with the new one
+        se.resize(kept.effects.size());
+        try {
+            R.base_refitted = ctx.state(kept, se);
+            R.base_refitted_run = true;
+        } catch (const std::runtime_error& e) {  // the reference stays the base
+            ctx.say(std::string("  the refitted point without ") + effect + " failed: " + e.what());
+        }
+        if (&R.reference() == &R.base_refitted)
+            ctx.say("  the refitted point without " + effect + ": chi2 " + fmt(R.base_refitted.chi2) + " (the reference: the " +
+                    (earlier_effects ? std::string("strengths and earlier effects") : std::string("strengths")) +
+                    " improved too)");
+    }
+    confirm(R, ctx.opt.alpha);
+    if (R.confirmed && ctx.opt.holdout) {
+        // the gain on seeds the fit never saw (DiagnoseOptions::holdout)
+        R.holdout_run = true;
+        ctx.evaluations += 2;
+        try {
+            const std::vector<Eigen::MatrixXd> H = ctx.model.run({point_of(R.reference()), point_of(R.after)}, holdout_seeds);
+            R.holdout_chi2_reference = ctx.whiten(H[0].rowwise().mean() - ctx.ym).squaredNorm();
+            R.holdout_chi2_after = ctx.whiten(H[1].rowwise().mean() - ctx.ym).squaredNorm();
+        } catch (const std::runtime_error& e) {  // a point that blows up on other seeds is not confirmed
+            ctx.say(std::string("  a held-out run failed (not confirmed): ") + e.what());
+            R.holdout_failed = true;
+            R.holdout_chi2_reference = R.holdout_chi2_after = NAN;
+        }
+        confirm(R, ctx.opt.alpha);
+        ctx.say("  on " + std::to_string(holdout_seeds.size()) + " held-out seeds: chi2 " + fmt(R.holdout_chi2_reference) +
+                " -> " + fmt(R.holdout_chi2_after) + ", dBIC " + fmt(R.holdout_delta_bic) +
+                (R.holdout_passed ? "" : " (the gain does not hold on other seeds)"));
+    }
+}
+
 }  // namespace
 
 Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const std::vector<double>& theta0,
@@ -632,42 +674,7 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
                 ctx.say(std::string("    the split start failed (the first start stands): ") + e.what());
             }
         }
-        {
-            // the refitted point without the new effect (DiagnosisRound::base_refitted)
-            ModelPoint kept = point_of(R.after);
-            kept.effects.pop_back();
-            std::vector<double> se = R.after.gamma_se;  // the earlier effects' se as fitted with the new one
-            se.resize(kept.effects.size());
-            try {
-                R.base_refitted = ctx.state(kept, se);
-                R.base_refitted_run = true;
-            } catch (const std::runtime_error& e) {  // the reference stays the base
-                ctx.say(std::string("  the refitted point without ") + top.effect + " failed: " + e.what());
-            }
-            if (&R.reference() == &R.base_refitted)
-                ctx.say("  the refitted point without " + top.effect + ": chi2 " + fmt(R.base_refitted.chi2) + " (the reference: the " +
-                        (base.effects.empty() ? std::string("strengths") : std::string("strengths and earlier effects")) +
-                        " improved too)");
-        }
-        confirm(R, opt.alpha);
-        if (R.confirmed && opt.holdout) {
-            // the gain on seeds the fit never saw (DiagnoseOptions::holdout)
-            R.holdout_run = true;
-            ctx.evaluations += 2;
-            try {
-                const std::vector<Eigen::MatrixXd> H = model.run({point_of(R.reference()), point_of(R.after)}, d.holdout_seeds);
-                R.holdout_chi2_reference = ctx.whiten(H[0].rowwise().mean() - ctx.ym).squaredNorm();
-                R.holdout_chi2_after = ctx.whiten(H[1].rowwise().mean() - ctx.ym).squaredNorm();
-            } catch (const std::runtime_error& e) {  // a point that blows up on other seeds is not confirmed
-                ctx.say(std::string("  a held-out run failed (not confirmed): ") + e.what());
-                R.holdout_failed = true;
-                R.holdout_chi2_reference = R.holdout_chi2_after = NAN;
-            }
-            confirm(R, opt.alpha);
-            ctx.say("  on " + std::to_string(d.holdout_seeds.size()) + " held-out seeds: chi2 " + fmt(R.holdout_chi2_reference) +
-                    " -> " + fmt(R.holdout_chi2_after) + ", dBIC " + fmt(R.holdout_delta_bic) +
-                    (R.holdout_passed ? "" : " (the gain does not hold on other seeds)"));
-        }
+        judge_round(ctx, R, top.effect, !base.effects.empty(), d.holdout_seeds);
         const FitState& ref = R.reference();
         ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
                 info.unit + ", chi2 " + fmt(ref.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
