@@ -35,8 +35,14 @@ add_test(NAME test_diagnose_lab_a COMMAND test_diagnose_lab
   "hidden bond softening is found*,null data*,seating and compliance hidden*,the diagnosis is the same with 1 and 2 threads")
 add_test(NAME test_diagnose_lab_b COMMAND test_diagnose_lab
   "hidden machine compliance*,a hidden seating offset*,two hidden effects*")
+# Under the sanitizers each half takes 75-100 min on one core (session 11's single cases: 384-2657 s),
+# more than the other tests' limit: 4 h.
+set(STALK_LAB_TIMEOUT ${STALK_TEST_TIMEOUT})
+if(STALK_SANITIZE)
+  set(STALK_LAB_TIMEOUT 14400)
+endif()
 set_tests_properties(test_diagnose_lab_a test_diagnose_lab_b PROPERTIES
-  ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT})
+  ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_LAB_TIMEOUT})
 
 # Command-line tests (shell scripts driving the stalk program)
 add_test(NAME cli_calibrate COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_calibrate.sh $<TARGET_FILE:stalk> ${PROJECT_SOURCE_DIR})
