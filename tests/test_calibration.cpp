@@ -38,29 +38,53 @@ LabSetup lab_started_at(const std::vector<double>& start) {
 }
 }  // namespace
 
-TEST_CASE("calibration recovers known strengths from synthetic measurements", "[calibration][slow]") {
+TEST_CASE("calibration fits synthetic measurements from a distant start and recovers the strength the tests pin",
+          "[calibration][slow]") {
     // Data: the model at the truth (recorded here) with the calibration's own seeds (1, 2): the truth
-    // is an exact zero of J, so any error is the optimiser's or the pipeline's. (With other data seeds
+    // is an exact zero of J, so any misfit is the optimiser's or the pipeline's. (With other data seeds
     // the seed noise lets S_T and S_S trade off along a valley: J = 0.13 at (65, 64, 45) MPa against
-    // J(truth) ~ 0.3, i.e. the three tests do not pin each strength to better than ~50 % at this
-    // noise; see the README, "What does not work yet".)
+    // J(truth) ~ 0.3; see the README, "What does not work yet".)
     const MeasuredSet meas = synthetic_measurements(small_lab(), kTruth, kCov, {1, 2});
-    const LabSetup lab = lab_started_at({104e6, 40e6, 36e6});  // a different start: +30 %, -20 %, +20 %
+    // the start lies outside the accepted band in every strength: +40 %, -35 %, +40 %
+    const std::vector<double> start{112e6, 32.5e6, 42e6};
+    const LabSetup lab = lab_started_at(start);
     CalibrationOptions o = small_options();
     o.optimiser.local_evaluations = 50;
     const CalibrationResult r = calibrate(lab, meas, o, nullptr);
     INFO("best S_C " << r.best.params[0] / 1e6 << " S_T " << r.best.params[1] / 1e6 << " S_S " << r.best.params[2] / 1e6
                      << " MPa, J = " << r.best.objective << " after " << r.evaluations << " evaluations");
-    // Tolerance: a 20 % change of a single strength raises J to >= 1 on this lab, but combined changes
-    // trade off along a shallow valley: the local stage stops at J = 0.063 with S_C +10 %, S_T -9 %,
-    // S_S +20 % (measured), i.e. curves within NRMSE ~0.1 and the cutting work within 0.25 sd. The
-    // assertion is the extent of that valley (J < 0.1, every strength within 25 %); a wrong sign,
-    // unit or seed handling anywhere in the pipeline puts J above 1 and the strengths far outside.
-    for (int k = 0; k < 3; ++k) CHECK(std::abs(r.best.params[k] / kTruth[k] - 1.0) < 0.25);
+    // The fit: a wrong sign, unit or seed handling anywhere in the pipeline leaves J above 1 (a 20 %
+    // change of S_T alone raises it to >= 1 on this lab); J(start) is 1.9.
     CHECK(r.best.objective < 0.1);
     CHECK(r.best.objective < r.history.front().objective / 10);  // and the optimiser made real progress
     CHECK(r.evaluations == static_cast<int>(r.history.size()));
     CHECK(r.nlopt_message.size() > 0);
+    // The strengths. The data pin S_T in both directions and S_S from below only: J at the truth with
+    // one strength changed (the same seeds) is checked below: S_T -30 % and S_S -30 % give J > 0.5
+    // (measured 11.0 and 7.2), while S_S +40 % stays near the valley floor (J < 0.1, measured 0.064):
+    // stronger shear bonds that never break first leave the curves as they are. S_C trades off
+    // against S_T (this run stops at S_C +104 %, S_T -18 %, S_S +129 % with J = 0.029; from a start
+    // of +30 %, -20 %, +20 % the run stopped at +10 %, -9 %, +20 %), so only S_T is asserted two-sided
+    // (band 25 %: the -18 % measured plus margin; the start is outside it) and S_S one-sided.
+    CHECK(std::abs(start[1] / kTruth[1] - 1.0) > 0.3);  // the band is not met by the start
+    CHECK(std::abs(r.best.params[1] / kTruth[1] - 1.0) < 0.25);
+    CHECK(r.best.params[2] > 0.75 * kTruth[2]);
+    LabSetup aligned = small_lab();
+    align_protocols(aligned, meas);
+    const MeasuredSet window = fit_window(meas, o.objective);
+    const auto j_at = [&](const std::vector<double>& p) {
+        return score(run_model(aligned, material_at(aligned, p, kCov), o.objective.seeds, true, true, true), window,
+                     o.objective).objective;
+    };
+    const double j_truth = j_at(kTruth);
+    const double j_t_down = j_at({kTruth[0], 0.7 * kTruth[1], kTruth[2]});
+    const double j_s_down = j_at({kTruth[0], kTruth[1], 0.7 * kTruth[2]});
+    const double j_s_up = j_at({kTruth[0], kTruth[1], 1.4 * kTruth[2]});
+    INFO("J(truth) " << j_truth << ", S_T -30 %: " << j_t_down << ", S_S -30 %: " << j_s_down << ", S_S +40 %: " << j_s_up);
+    CHECK(j_truth < 1e-12);  // the data are the model at the truth on the same seeds: J is round-off
+    CHECK(j_t_down > 0.5);
+    CHECK(j_s_down > 0.5);
+    CHECK(j_s_up < 0.1);
 }
 
 TEST_CASE("an interrupted calibration resumes to the same result", "[calibration][slow]") {
@@ -91,6 +115,14 @@ TEST_CASE("an interrupted calibration resumes to the same result", "[calibration
     CHECK(resumed.evaluations + resumed.replayed == full.evaluations);
     CHECK(resumed.best.params == full.best.params);                 // bitwise: same inputs, same seeds
     CHECK(resumed.best.objective == full.best.objective);
+    // the whole history, not only the best point (which may be among the replayed three): every
+    // evaluation after the resume is the one the uninterrupted run made, bitwise
+    REQUIRE(resumed.history.size() == full.history.size());
+    for (std::size_t k = 0; k < full.history.size(); ++k) {
+        INFO("evaluation " << k);
+        CHECK(resumed.history[k].params == full.history[k].params);
+        CHECK(resumed.history[k].objective == full.history[k].objective);
+    }
 }
 
 TEST_CASE("calibration options are validated", "[calibration]") {

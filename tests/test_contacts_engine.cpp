@@ -132,11 +132,12 @@ TEST_CASE("elastic Hertz impact through the engine: contact time and maximum ove
         REQUIRE(pair.E_star == Approx(e_star_same(mat)).epsilon(1e-12));
         const Impact r = sphere_on_plane(1.0);
         REQUIRE(r.ended);
-        // Tolerance 2 % (issue). With dt = t_c/500 the leapfrog error is O((dt/t_c)^2) ~ 1e-5 on the
-        // overlap and the crossing interpolation is exact outside contact; 2.868 is accurate to 1e-4.
-        CHECK(r.contact_time == Approx(hertz_contact_time(pair, kImpactSpeed)).epsilon(0.02));
-        CHECK(r.max_overlap == Approx(hertz_max_overlap(pair, kImpactSpeed)).epsilon(0.02));
-        CHECK(r.v_out / r.v_in == Approx(1.0).epsilon(0.02));  // no damping: elastic rebound
+        // Tolerance 1e-3 (the issue asks for 2 %): with dt = t_c/500 the leapfrog error is
+        // O((dt/t_c)^2) ~ 1e-5 on the overlap and the crossing interpolation is exact outside contact;
+        // the closed form's constant 2.868 is accurate to 1e-4 (measured: 9e-5 and 2e-6).
+        CHECK(r.contact_time == Approx(hertz_contact_time(pair, kImpactSpeed)).epsilon(1e-3));
+        CHECK(r.max_overlap == Approx(hertz_max_overlap(pair, kImpactSpeed)).epsilon(1e-3));
+        CHECK(r.v_out / r.v_in == Approx(1.0).epsilon(1e-3));  // no damping: elastic rebound
     }
     SECTION("sphere on sphere") {
         const ContactPair pair = make_contact_pair(mat, mat, kR, kR, m, m);
@@ -144,23 +145,24 @@ TEST_CASE("elastic Hertz impact through the engine: contact time and maximum ove
         REQUIRE(pair.m_star == Approx(m / 2).epsilon(1e-15));
         const Impact r = sphere_on_sphere(1.0);
         REQUIRE(r.ended);
-        CHECK(r.contact_time == Approx(hertz_contact_time(pair, kImpactSpeed)).epsilon(0.02));
-        CHECK(r.max_overlap == Approx(hertz_max_overlap(pair, kImpactSpeed)).epsilon(0.02));
-        CHECK(r.v_out / r.v_in == Approx(1.0).epsilon(0.02));
+        CHECK(r.contact_time == Approx(hertz_contact_time(pair, kImpactSpeed)).epsilon(1e-3));
+        CHECK(r.max_overlap == Approx(hertz_max_overlap(pair, kImpactSpeed)).epsilon(1e-3));
+        CHECK(r.v_out / r.v_in == Approx(1.0).epsilon(1e-3));
     }
 }
 
 TEST_CASE("restitution is recovered through the engine", "[contact][engine][restitution]") {
     for (double e : {0.5, 0.9}) {
         // The damping ratio maps e exactly in continuous time (test_hertz_mindlin_law); dt = t_c/500
-        // adds O(dt/t_c) ~ 0.2 % at most. Tolerance 2 % (issue).
+        // adds O(dt/t_c) ~ 0.2 % at most. Tolerance 0.5 % (the issue asks for 2 %; measured 0.49994
+        // and 0.90003).
         const Impact p = sphere_on_plane(e);
         const Impact s = sphere_on_sphere(e);
         REQUIRE(p.ended);
         REQUIRE(s.ended);
         INFO("e = " << e << ": plane " << p.v_out / p.v_in << ", sphere " << s.v_out / s.v_in);
-        CHECK(p.v_out / p.v_in == Approx(e).epsilon(0.02));
-        CHECK(s.v_out / s.v_in == Approx(e).epsilon(0.02));
+        CHECK(p.v_out / p.v_in == Approx(e).epsilon(5e-3));
+        CHECK(s.v_out / s.v_in == Approx(e).epsilon(5e-3));
     }
 }
 
@@ -194,11 +196,6 @@ InclineRun incline(double angle, bool fix_rotation, double settle = 0.05, double
     sim.options.gravity = Vec3(0, 0, -kG);
     sim.tools.push_back(make_plane("incline", Vec3::Zero(), n, mat));
     sim.options.local_damping = 0.5;
-    // The blow-up check compares kinetic + strain energy with (initial energy + work in); energy
-    // released by gravity is not in that scale (see the report), so a sphere starting at rest and
-    // accelerating down the slope would be flagged as a runaway. Raise the floor to 1 J (>> 1e-3 J,
-    // the kinetic energy reached here).
-    sim.options.energy_floor = 1.0;
     sim.initialize();
     while (sim.time() < settle) sim.step();
     sim.options.local_damping = 0;  // options are read at every step
@@ -241,9 +238,10 @@ TEST_CASE("Coulomb friction on an incline: sticking below atan(mu), sliding abov
         const double a = std::atan(mu) + 3 * kDeg;
         const InclineRun r = incline(a, true);
         const double a_ref = kG * (std::sin(a) - mu * std::cos(a));
-        // 2 % (issue). The normal force is at its static value (started at the static overlap and
-        // settled), so friction is mu m g cos a exactly; the residual is leapfrog round-off.
-        CHECK(r.accel == Approx(a_ref).epsilon(0.02));
+        // 2e-3 (the issue asks for 2 %). The normal force is at its static value (started at the
+        // static overlap and settled), so friction is mu m g cos a exactly; the residual is leapfrog
+        // round-off and the normal oscillation left after settling (measured below 1e-3).
+        CHECK(r.accel == Approx(a_ref).epsilon(2e-3));
         CHECK(r.friction_gain > 0);
     }
 }
@@ -258,9 +256,9 @@ TEST_CASE("a sphere rolls without slipping below tan(a) = 3.5 mu with a = 5/7 g 
             const double a_ref = 5.0 / 7.0 * kG * std::sin(a);  // solid sphere, I = 2/5 m R^2
             INFO("tan(a) = " << tan_ratio << " x 3.5 mu");
             INFO("max slip ratio " << r.max_slip << ", friction energy " << r.friction_gain << " J");
-            // 2 % (issue). The only deviation from the closed form is the lever arm R - d (d/R ~ 1e-3),
-            // which lowers the acceleration by ~5e-4.
-            CHECK(r.accel == Approx(a_ref).epsilon(0.02));
+            // 2e-3 (the issue asks for 2 %). The only deviation from the closed form is the lever arm
+            // R - d (d/R ~ 1e-3), which lowers the acceleration by ~5e-4.
+            CHECK(r.accel == Approx(a_ref).epsilon(2e-3));
             // No slip: the contact point is at rest (up to the tangential spring's elastic creep), and
             // no energy goes into sliding friction (sliding would dissipate mu N |slip| ~ kinetic gain).
             CHECK(r.max_slip < 1e-2);
@@ -271,7 +269,7 @@ TEST_CASE("a sphere rolls without slipping below tan(a) = 3.5 mu with a = 5/7 g 
         const double a = std::atan(1.5 * 3.5 * mu);
         const InclineRun r = incline(a, false);
         const double a_ref = kG * (std::sin(a) - mu * std::cos(a));
-        CHECK(r.accel == Approx(a_ref).epsilon(0.02));
+        CHECK(r.accel == Approx(a_ref).epsilon(2e-3));  // as the sliding case above
         CHECK(r.friction_gain > 0);
     }
 }
@@ -279,7 +277,8 @@ TEST_CASE("a sphere rolls without slipping below tan(a) = 3.5 mu with a = 5/7 g 
 namespace {
 
 struct PendulumRun {
-    double max_energy_error = 0;  ///< max |E - E0| over the run [J]
+    double max_energy_error = 0;  ///< max |E - E0| over the run [J], E from the tool's angle and omega
+    double max_reported_error = 0;  ///< max |E_tool - E| over the run: Tool::pendulum_energy against E [J]
     double energy_scale = 0;      ///< M g d (1 - cos theta0): the kinetic energy at the bottom [J]
     double period = 0;            ///< time between two successive upward crossings of the equilibrium [s]
     double period_small = 0;      ///< 2 pi sqrt(I / (M g d)) [s]
@@ -311,7 +310,12 @@ PendulumRun pendulum(double theta0, double periods) {
     PendulumRun r;
     r.period_small = 2 * M_PI * std::sqrt(I / (M * kG * d));
     r.energy_scale = M * kG * d * (1 - std::cos(theta0));
-    const double E0 = sim.tools[0].pendulum_energy(sim.options.gravity);
+    // the energy from the tool's state, independently of Tool::pendulum_energy: 1/2 I omega^2 plus
+    // M g times the rise of the centre of mass from the release pose, d (cos theta0 - cos(theta0 + angle))
+    const auto energy = [&](const Tool& t) {
+        return 0.5 * I * t.omega * t.omega + M * kG * d * (std::cos(theta0) - std::cos(theta0 + t.angle));
+    };
+    const double E0 = energy(sim.tools[0]);
     // angle is measured from the release pose; equilibrium (hanging) is at angle = -theta0
     double prev = sim.tools[0].angle + theta0;
     std::vector<double> up_crossings;
@@ -319,7 +323,8 @@ PendulumRun pendulum(double theta0, double periods) {
         const double t_prev = sim.time();
         sim.step();
         const Tool& t = sim.tools[0];
-        r.max_energy_error = std::max(r.max_energy_error, std::abs(t.pendulum_energy(sim.options.gravity) - E0));
+        r.max_energy_error = std::max(r.max_energy_error, std::abs(energy(t) - E0));
+        r.max_reported_error = std::max(r.max_reported_error, std::abs(t.pendulum_energy(sim.options.gravity) - energy(t)));
         const double now = t.angle + theta0;
         if (prev < 0 && now >= 0) up_crossings.push_back(t_prev + sim.dt() * (-prev) / (now - prev));
         prev = now;
@@ -338,11 +343,15 @@ TEST_CASE("a free pendulum tool conserves energy and swings with the compound-pe
         // release pose is the potential reference). The leapfrog's half-step omega makes the energy
         // fluctuate by O(omega dt) ~ 4e-4 of it (observed 1.8e-4).
         CHECK(r.max_energy_error < 1e-3 * r.energy_scale);
+        // and the tool's own account (used by the cutting energy balance) is that energy to round-off
+        CHECK(r.max_reported_error < 1e-9 * r.energy_scale);
     }
     SECTION("released from 5 degrees: period 2 pi sqrt(I / (M g d))") {
         const PendulumRun r = pendulum(5 * kDeg, 2.5);
-        // Finite amplitude lengthens the period by theta0^2/16 = 4.8e-4; leapfrog phase error
-        // (omega dt)^2/24 ~ 1e-8. Tolerance 1 % (issue).
-        CHECK(r.period == Approx(r.period_small).epsilon(0.01));
+        // Finite amplitude lengthens the period by theta0^2/16 = 4.8e-4 (the next term, 11 theta0^4/3072,
+        // is 2e-7); leapfrog phase error (omega dt)^2/24 ~ 1e-8; the crossings are interpolated
+        // linearly within a step of 6e-5 of the period. Tolerance 1e-4 (the issue asks for 1 %): it
+        // sees the amplitude term, so the period is checked to second order in theta0.
+        CHECK(r.period == Approx(r.period_small * (1 + 5 * kDeg * 5 * kDeg / 16)).epsilon(1e-4));
     }
 }

@@ -71,6 +71,17 @@ LabRun run(const MeasuredSet& meas, int refit_iterations = 4) {
     return r;
 }
 
+/// The fitted size against the truth: within max(3 se, 30 %). The stated se is the curvature of chi2 at
+/// the optimum on one set of common seeds and leaves out the model error the strengths absorb: in the
+/// example study seating and pith lie 6 and 2.9 se from the truth, with relative errors of 7-9 %; the
+/// 30 % floor is about three times those. And the se itself must be informative (below 30 % of the
+/// size; measured 1.5-8 %), or 3 se would accept anything.
+void check_size(double g, double se, double truth) {
+    CHECK(se > 0);
+    CHECK(se < 0.3 * truth);
+    CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
+}
+
 double worst_curve_error(const FitState& s) {
     double e = 0;
     for (const TestError& t : s.errors)
@@ -90,7 +101,7 @@ TEST_CASE("hidden machine compliance is found, sized and removes at least half t
     CHECK(d.found.front() == "compliance");
     const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
     INFO("compliance " << g << " +- " << se << " (truth " << truth << ")");
-    CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
+    check_size(g, se, truth);
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
 
@@ -108,7 +119,7 @@ TEST_CASE("a hidden seating offset is ranked first by its profile, found, sized 
     CHECK(d.found.front() == "seating");
     const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
     INFO("seating " << g << " +- " << se << " m (truth " << truth << ")");
-    CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
+    check_size(g, se, truth);
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
 
@@ -125,7 +136,7 @@ TEST_CASE("hidden bond softening is found, sized and halves the error", "[diagno
     CHECK(d.found.front() == "softening");
     const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
     INFO("softening " << g << " +- " << se << " (truth " << truth << ")");
-    CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
+    check_size(g, se, truth);
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
 

@@ -206,18 +206,26 @@ TEST_CASE("score statistic is standard normal under no effect (exact covariance)
 }
 
 TEST_CASE("a signature the fitted parameters can absorb is never blamed", "[diagnose]") {
+    // pith's signature here is x per step, exactly the direction of the first parameter a (y = a x - ...):
+    // hidden at 10 steps it adds 10 x to the data, which a = 100 -> 110 reproduces exactly.
     const DiagnosisModel model = synthetic_model();
-    const OutputRows data = synthetic_data({}, 3);
+    const double steps = 10;
+    const OutputRows data = synthetic_data({{"pith", steps * effect_info("pith").step}}, 3);
     DiagnoseOptions o = fast_options();
     o.candidates = {"pith", "softening"};
     o.max_effects = 1;
     const Diagnosis d = diagnose(model, data, kStart, o);
     REQUIRE(d.rounds.size() == 1);
-    for (const CandidateScore& c : d.rounds[0].candidates)
-        if (c.effect == "pith") {
-            CHECK(c.unabsorbed < 1e-6);  // the signature x is exactly the first parameter's direction
-            CHECK(c.p == 1.0);
-        }
+    const auto pith = std::find_if(d.rounds[0].candidates.begin(), d.rounds[0].candidates.end(),
+                                   [](const CandidateScore& c) { return c.effect == "pith"; });
+    REQUIRE(pith != d.rounds[0].candidates.end());
+    CHECK(pith->unabsorbed < 1e-6);  // the signature x is exactly the first parameter's direction
+    CHECK(pith->p == 1.0);
+    CHECK(std::find(d.found.begin(), d.found.end(), "pith") == d.found.end());
+    // the fitted parameter took it: a = 110 within 4 of its standard errors here (the measured means
+    // of 5 specimens scatter by about kSeedSd / sqrt(5) = 0.36 along x, i.e. about 0.6 in a)
+    INFO("fitted a " << std::exp(d.initial.theta[0]) << " (110 with the hidden pith absorbed, 100 without)");
+    CHECK(std::abs(std::exp(d.initial.theta[0]) - (100 + steps)) < 2.5);
 }
 
 TEST_CASE("candidates the data cannot tell apart are reported as look-alikes", "[diagnose]") {
@@ -322,7 +330,11 @@ TEST_CASE("a hidden effect is ranked first, its size recovered, the error at lea
         CHECK(d.found.front() == name);
         REQUIRE(d.final.effects.size() >= 1);
         const double g = d.final.gamma[0], se = d.final.gamma_se[0];
+        INFO("fitted " << g << " +- " << se);
         CHECK(se > 0);
+        // the stated uncertainty must be informative, or the size check below says nothing: the hidden
+        // sizes are several screening steps and their scores t > 10, so se ~ size / t (measured 0.6-7.6 %)
+        CHECK(se < 0.1 * std::abs(size));
         CHECK(std::abs(g - size) < 4 * se + 0.05 * std::abs(size));
         CHECK(d.final.errors[0].error <= 0.5 * d.initial.errors[0].error);
     }
@@ -385,6 +397,8 @@ TEST_CASE("a large effect whose linearisation looks like another is ranked first
     REQUIRE(d.found.size() == 1);
     CHECK(d.found[0] == "seating");
     // the refit starts at the profile's best size and is nonlinear: the size within 4 se (+5 %)
+    INFO("seating " << d.final.gamma[0] << " +- " << d.final.gamma_se[0]);
+    CHECK(d.final.gamma_se[0] < 0.1 * size);  // informative (as in the single-effect cases)
     CHECK(std::abs(d.final.gamma[0] - size) < 4 * d.final.gamma_se[0] + 0.05 * size);
     CHECK(d.final.errors[0].error <= 0.5 * d.initial.errors[0].error);
 }

@@ -115,10 +115,12 @@ TEST_CASE("simultaneous bands cover whole curves at the nominal rate", "[ensembl
     o.bootstrap = 1000;
     int mean_band = 0, pointwise_whole = 0, pred_new = 0;
     std::size_t members_inside_min = n;
+    double crit_sum = 0;
     for (int rep = 0; rep < R; ++rep) {
         o.bootstrap_seed = 100 + rep;
         const auto curves = smooth_curves(rng.get(), n, g);
         const CurveBand b = compute_band(g, br, curves, o);
+        crit_sum += b.sim_mean_crit;
         bool sim_ok = true, pw_ok = true;
         for (std::size_t j = 0; j < g.size(); ++j) {
             sim_ok = sim_ok && b.sim_mean_lo[j] <= mu(g[j]) && mu(g[j]) <= b.sim_mean_hi[j];
@@ -153,6 +155,48 @@ TEST_CASE("simultaneous bands cover whole curves at the nominal rate", "[ensembl
     // sd (0.052) + 0.03 because a member's leave-one-out deviation uses 29 others while a fresh
     // curve is judged against all 30 (not exactly exchangeable).
     CHECK(std::abs(cov_new - 29.0 / 31.0) <= 3 * binomial_sd(29.0 / 31.0, R) + 0.03);
+
+    // The width, against its exact value: the coverage checks above cannot see a band that is too wide
+    // (coverage 1 passes them). The exact critical value of the simultaneous mean band is the 0.95
+    // quantile of max_j |mean_j - mu_j| / (s_j / sqrt(n)) over ensembles of n curves of this field,
+    // estimated here by direct simulation (M ensembles; its standard error from the order statistics'
+    // binomial spread, about 0.3 %). The bootstrap estimates it from one ensemble each time, with an
+    // O(1/n) bias; their mean over the R experiments must lie within 5 % of it (a band 10 % too wide
+    // covers about 0.98 instead of 0.95).
+    const int M = 20000;
+    std::vector<double> basis(g.size() * 8);
+    for (std::size_t j = 0; j < g.size(); ++j)
+        for (int i = 0; i < 4; ++i) {
+            basis[j * 8 + 2 * i] = std::cos((i + 1) * M_PI * g[j]) / 2.0;  // J^-1/2 with J = 4
+            basis[j * 8 + 2 * i + 1] = std::sin((i + 1) * M_PI * g[j]) / 2.0;
+        }
+    const auto rng_exact = make_rng(99);
+    std::vector<double> maxt(M), e(n * g.size()), ab(8);
+    for (int m = 0; m < M; ++m) {
+        for (std::size_t k = 0; k < n; ++k) {
+            for (double& v : ab) v = gsl_ran_gaussian(rng_exact.get(), 1.0);
+            for (std::size_t j = 0; j < g.size(); ++j) {
+                double v = 0;
+                for (int q = 0; q < 8; ++q) v += ab[q] * basis[j * 8 + q];
+                e[k * g.size() + j] = v;  // the standardised field: mu and sigma cancel in the t ratio
+            }
+        }
+        double worst = 0;
+        for (std::size_t j = 0; j < g.size(); ++j) {
+            double s1 = 0, s2 = 0;
+            for (std::size_t k = 0; k < n; ++k) s1 += e[k * g.size() + j];
+            const double mean = s1 / n;
+            for (std::size_t k = 0; k < n; ++k) s2 += (e[k * g.size() + j] - mean) * (e[k * g.size() + j] - mean);
+            worst = std::max(worst, std::abs(mean) / std::sqrt(s2 / (n - 1) / n));
+        }
+        maxt[m] = worst;
+    }
+    std::sort(maxt.begin(), maxt.end());
+    const double exact_crit = maxt[static_cast<std::size_t>(0.95 * M)];
+    const double mean_crit = crit_sum / R;
+    INFO("simultaneous mean band: critical value " << mean_crit << " (mean of " << R << " bootstraps) against "
+                                                     << exact_crit << " (direct simulation)");
+    CHECK(mean_crit == Approx(exact_crit).epsilon(0.05));
 }
 
 TEST_CASE("the band is a deterministic function of the curves and the bootstrap seed", "[ensemble][bands]") {

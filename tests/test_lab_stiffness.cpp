@@ -430,14 +430,14 @@ TEST_CASE("lab stiffness: initial bending slope = linear static solution of the 
 
     double kr = 0;
     const double k_sim = slope_through_origin(c, 0.5, &kr);
-    // Tolerance 5 % (the issue's criterion). The network is the same on both sides (K is the linearisation
+    // Tolerance 1 % (the issue asks for 5 %). The network is the same on both sides (K is the linearisation
     // of the bond law, checked above by finite differences), so what remains is (i) inertia: the residual
     // ringing of the bending mode, +0.3 % in the fit at this speed; (ii) geometric nonlinearity, ~0.1 %
     // at 74 um; (iii) the contact normals turning as the spheres move, < 0.1 %. A static relaxation (done
     // while writing this test) gave 81.25 N/mm at 8 um and 81.20 N/mm at 40 um against 81.27 N/mm, so
-    // 5 % leaves room for a faster protocol or a coarser sampling, not for a different network.
+    // the sum, about 0.5 %, is inside 1 % (measured +0.28 %).
     CHECK(kr < 1e-2);
-    CHECK(k_sim == Approx(k_ls).epsilon(0.05));
+    CHECK(k_sim == Approx(k_ls).epsilon(0.01));
     std::printf("[lab_stiffness] bending: simulated %.2f N/mm (max kinetic ratio %.2g), linear static %.2f N/mm "
                 "(contact normals) / %.2f N/mm (vertical loads, z supports); ratio %.4f\n",
                 k_sim * 1e-3, kr, k_ls * 1e-3, k_vertical * 1e-3, k_sim / k_ls);
@@ -486,10 +486,10 @@ TEST_CASE("lab stiffness: initial compression slope = linear static solution of 
     }
     double kr = 0;
     const double k_sim = slope_through_origin(c, 0.25, &kr);
-    // Tolerance 5 %: as for bending; here the transient is shorter and the measured difference is
+    // Tolerance 1 %: as for bending; here the transient is shorter and the measured difference is
     // -0.2 % (a static relaxation at 22 um gave 1686.4 N/mm against 1689.9 N/mm).
     CHECK(kr < 1e-2);
-    CHECK(k_sim == Approx(k_ls).epsilon(0.05));
+    CHECK(k_sim == Approx(k_ls).epsilon(0.01));
     std::printf("[lab_stiffness] compression: simulated %.1f N/mm (max kinetic ratio %.2g), linear static %.1f N/mm "
                 "(%.2f N/mm per ring); ratio %.4f\n",
                 k_sim * 1e-3, kr, k_ls * 1e-3, k_ls * 1e-3 / r.info.sections, k_sim / k_ls);
@@ -497,10 +497,9 @@ TEST_CASE("lab stiffness: initial compression slope = linear static solution of 
                 raw_tangent(real, 10e-6 / spec.diameter) * 1e-3 / spec.diameter);
 }
 
-TEST_CASE("lab stiffness: beam-theory estimate of the tube's bending stiffness (report)", "[lab_stiffness]") {
-    // Not a pass/fail comparison: prints the Timoshenko beam estimate of the three-point bending
-    // stiffness of the ring18 tube and the linear static network under two load cases, so the README can
-    // explain the difference.
+TEST_CASE("lab stiffness: the tube's bending stiffness against beam theory", "[lab_stiffness]") {
+    // The Timoshenko beam estimate of the three-point bending stiffness of the ring18 tube against the
+    // linear static network under two load cases (the figures the README quotes are printed).
     const SpecimenSpec spec;
     const MaterialSpec mat = stiffness_material();
     const BendingProtocol p;
@@ -622,12 +621,23 @@ TEST_CASE("lab stiffness: beam-theory estimate of the tube's bending stiffness (
     const double c_flat_anvil = mean_down(lp, anvil.particles) - mean_down(lp, mid_ring);
     const double c_beam_part = mean_down(lp, mid_ring) - mean_down(lp, sup_ring);
     const double c_flat_support = mean_down(lp, sup_ring) - mean_down(lp, sup_spheres);
-    CHECK(c_point_check == Approx(1 / k_point).epsilon(1e-9));
-    CHECK(c_flat_anvil + c_beam_part + c_flat_support == Approx(c_point_check).epsilon(1e-9));
-    // the concentrated load introduction can only add compliance
+    // (1) EI. The section estimate holds the cross-sections plane (the fibres' EA z^2 plus their own
+    // bending): a kinematic constraint the network does not have, so by minimum potential energy it is
+    // an upper bound; the rings' in-plane flexibility (shear lag) takes a few per cent (measured -2.5 %).
+    CHECK(EI_net < EI);
+    CHECK(EI_net > 0.95 * EI);
+    // (2) GA_s. The Vierendeel estimate (inflection points at the members' mid-lengths) is an
+    // approximation, not a bound: measured +19 %; checked within 30 % so that a wrong shear law of
+    // the bonds (phi, the shear correction) or of the estimate shows.
+    CHECK(GAs_net == Approx(GAs).epsilon(0.3));
+    // (3) Saint-Venant: away from the load introduction the beam part of the point-load solution (mid
+    // rings against support rings) is the beam-like solution (measured 0.08 %; 1 %).
+    CHECK(c_beam_part == Approx(c_flow).epsilon(0.01));
+    // (4) the concentrated load introduction can only add compliance, at the anvil and at the supports
     CHECK(k_point < k_flow);
     CHECK(c_flat_anvil > 0);
     CHECK(c_flat_support > 0);
+    CHECK(c_point_check == Approx(1 / k_point).epsilon(1e-9));  // (the same solve twice: round-off)
     std::printf("[lab_stiffness] beam theory: EI_eff %.4f N m^2 (fibres %.4f + own bending %.4f), GA_s %.4g N "
                 "(Vierendeel wall G t = %.4g N/m), span %.2f mm\n",
                 EI, EA_z2, EI_own, GAs, Gt, L * 1e3);

@@ -58,7 +58,7 @@ TEST_CASE("axial extension and torsion of a cantilever chain", "[bond][static]")
     const double L = s.L_elem * (n - 1);
     const double P = 1e-5 * s.E * s.A;  // strain 1e-5
     const double ux = cantilever_tip(n, Vec3(P, 0, 0), Vec3::Zero(), 0);
-    CHECK(ux == Approx(P * L / (s.E * s.A)).epsilon(5e-4));  // issue: 0.5 %; axial is linear in u exactly
+    CHECK(ux == Approx(P * L / (s.E * s.A)).epsilon(5e-4));  // 0.05 % (the issue asks for 0.5 %): axial is linear in u exactly, the rest is the quasi-static settling
     const double T = 1e-4 * s.G * s.J / L;
     const double theta = cantilever_tip(n, Vec3::Zero(), Vec3(T, 0, 0), 0, true);
     CHECK(theta == Approx(T * L / (s.G * s.J)).epsilon(kStaticTol));
@@ -126,11 +126,13 @@ TEST_CASE("natural frequencies of chains", "[bond][dynamic]") {
             sim.step();
             y.push_back(sim.state.x[n / 2].y());
         }
-        CHECK(1.0 / mean_period(y, sim.dt()) == Approx(f_ref).epsilon(0.03));
+        INFO("f " << 1.0 / mean_period(y, sim.dt()) << " Hz against " << f_ref);
+        CHECK(1.0 / mean_period(y, sim.dt()) == Approx(f_ref).epsilon(0.01));
     }
     SECTION("first axial mode of a fixed-free chain") {
         // Reference f1 = 1/(4L) sqrt(EA/rho_l); the free-end sphere carries half an element's mass
-        // (consistent lumping), 30 elements: discretisation error ~0.1 %.
+        // (consistent lumping), 30 elements: discretisation error ~0.1 %; asserted within 1 % (the issue
+        // asks for 3 %).
         const int n = 31;
         ChainSpec c;
         c.spheres = n;
@@ -149,6 +151,7 @@ TEST_CASE("natural frequencies of chains", "[bond][dynamic]") {
             sim.step();
             u.push_back(sim.state.x[n - 1].x() - L);
         }
-        CHECK(1.0 / mean_period(u, sim.dt()) == Approx(f_ref).epsilon(0.03));
+        INFO("f " << 1.0 / mean_period(u, sim.dt()) << " Hz against " << f_ref);
+        CHECK(1.0 / mean_period(u, sim.dt()) == Approx(f_ref).epsilon(0.01));
     }
 }
