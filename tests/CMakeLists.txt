@@ -64,3 +64,5 @@ if(TARGET test_mpi_ensemble AND TARGET stalk_mpi_ensemble_check)
     set_tests_properties(test_mpi_ensemble PROPERTIES PROCESSORS 2 TIMEOUT 300)
   endif()
 endif()
+# a build without MPI: the test exits with 77 and CTest shows it as skipped, not passed
+set_tests_properties(test_mpi_ensemble PROPERTIES SKIP_RETURN_CODE 77)

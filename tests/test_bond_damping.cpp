@@ -132,9 +132,16 @@ TEST_CASE("bond damping: the critical step accounts for the dashpots, so heavily
         const double exact = 2.0 / omega * (std::sqrt(1 + zeta * zeta) - zeta);
         INFO("zeta " << zeta << ": estimate " << pair.estimate_time_step().bonds << " s, axial limit " << exact << " s");
         CHECK(pair.estimate_time_step().bonds <= exact * (1 + 1e-12));
+        // and not needlessly small (every damped run pays for it): the estimate bounds all of the pair's
+        // modes, whose highest (the spheres' rotations against each other, damped through the shear
+        // dashpot's lever arm) lies above the axial one, so it is a fraction of the axial limit: measured
+        // 0.59 at zeta 0.3 and 0.38 at zeta 1; at least 0.3 (a step halved by mistake would fail)
+        CHECK(pair.estimate_time_step().bonds >= 0.3 * exact);
     }
     // a damped chain at 0.95 of the estimate loses energy (the dashpots only remove it); with the undamped
-    // estimate, 0.95 x 2/w exceeds the damped limit and the energy grows without bound
+    // estimate, 0.95 x 2/w exceeds the damped limit (the example study's bond damping 0.3 blew up at step
+    // 100 that way in session 6; the engine now refuses a step above its estimate, so that run cannot be
+    // repeated here)
     for (double zeta : {0.3, 1.0}) {
         const auto [dt, worst] = chain(zeta, 0.95);
         INFO("zeta " << zeta << ": largest (kinetic + strain) / initial " << worst);

@@ -90,9 +90,9 @@ TEST_CASE("a free chain vibrating without damping conserves kinetic + strain ene
 }
 
 TEST_CASE("free fall under gravity: the account closes and is not mistaken for a blow-up", "[energy][gravity]") {
-    // KNOWN BUG (see report): Simulation::check_blow_up compares kinetic + strain energy with
-    // runaway_factor x (initial + work_in + energy_floor) and ignores the energy released by gravity,
-    // so a body starting at rest and falling is flagged as a runaway after ~0.05 s.
+    // Regression (a bug fixed in commit 17cb6bb): check_blow_up compared kinetic + strain energy with
+    // runaway_factor x (initial + work_in + energy_floor) and ignored the energy released by gravity, so
+    // a body starting at rest and falling was flagged as a runaway after ~0.05 s; it now counts it.
     Simulation sim;
     sim.state.add_sphere(Vec3::Zero(), 1e-3, 1000);
     sim.options.contacts = false;
@@ -142,8 +142,8 @@ TEST_CASE("rolling resistance decelerates a spinning sphere at mu_r N R / I", "[
 }
 
 TEST_CASE("the energy of rolling resistance is accounted", "[energy][contact][rolling]") {
-    // KNOWN BUG (see report): the rolling torque's dissipation mu_r N R |w_rel| is not in the
-    // account (no ContactOutput field, no EnergyAccount term), so the spin energy vanishes unaccounted.
+    // Regression (fixed in commit 9d95dd2): the rolling torque's dissipation mu_r N R |w_rel| was not in the
+    // account, so the spin energy vanished unaccounted; it is EnergyAccount::rolling_friction now.
     const double mu_r = 0.1, w0 = 50;
     Simulation sim = spinning_sphere(mu_r, w0);
     sim.initialize();
@@ -247,9 +247,10 @@ TEST_CASE("energy account of a crushed tube: elastic frictional contacts", "[ene
 }
 
 TEST_CASE("energy account of a crushed tube: damped frictional contacts", "[energy][contact][breakage]") {
-    // KNOWN BUG (see report): in sliding, hertz_mindlin resets the spring to S_t |s| = mu N although
-    // the trial force includes the dashpot, and reports mu N |s_trial - s| / dt as friction power.
-    // When |s| > |s_trial| that counts energy stored in the spring as dissipated (observed: 11 %).
+    // Regression (fixed early in the project): in sliding, hertz_mindlin reset the spring to S_t |s| = mu N
+    // although the trial force included the dashpot, and reported mu N |s_trial - s| / dt as friction
+    // power, which counted energy stored in the spring as dissipated (then 11 % off). Tolerance of
+    // these crushed-tube cases: 2 % (measured 0.25-0.74 % at the end, at most 0.92 % during the run).
     const TubeAccount r = crush_tube(tube_contact(0.5, 0.3, 0.0));
     INFO("relative balance error " << r.final.relative_balance_error() << " (worst " << r.worst << ")");
     REQUIRE(r.dynamic_breaks >= 5);
@@ -258,7 +259,8 @@ TEST_CASE("energy account of a crushed tube: damped frictional contacts", "[ener
 }
 
 TEST_CASE("energy account of a crushed tube: full contact model with breaking", "[energy][contact][breakage]") {
-    // KNOWN BUGS (see report): the friction power above plus the unaccounted rolling resistance (13 %).
+    // Regression: both the friction power and the rolling resistance above (together 13 % off before
+    // the fixes).
     const TubeAccount r = crush_tube(tube_contact(0.5, 0.3, 0.01));
     INFO("relative balance error " << r.final.relative_balance_error() << " (worst " << r.worst << ")");
     REQUIRE(r.dynamic_breaks >= 5);

@@ -126,10 +126,10 @@ TEST_CASE("HDF5 errors name the file and leave no partial output", "[h5]") {
 }
 
 TEST_CASE("h5dump lists the documented groups and datasets", "[h5]") {
-    if (std::system("command -v h5dump > /dev/null 2>&1") != 0) {
-        WARN("h5dump not installed (Debian package hdf5-tools): layout check skipped");
-        return;
-    }
+    // h5dump (Debian package hdf5-tools) is in scripts/packages.txt, which the set-up installs: missing, it
+    // fails the test instead of passing it unchecked
+    INFO("h5dump not installed (Debian package hdf5-tools; scripts/setup.sh installs it)");
+    REQUIRE(std::system("command -v h5dump > /dev/null 2>&1") == 0);
     const testing::TempDir tmp("h5_dump");
     const fs::path& dir = tmp.path;
     write_ensemble_h5(dir / "e.h5", synthetic_result(), "{}");

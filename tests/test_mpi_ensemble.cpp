@@ -13,6 +13,9 @@
 
 #include <catch2/catch.hpp>
 
+#include <cstdio>
+#include <cstdlib>
+
 #include "tests/temp_dir.h"
 
 #include <cstdlib>
@@ -49,8 +52,9 @@ int run(const std::string& cmd, const fs::path& log) {
 TEST_CASE("an ensemble split over MPI ranks is bitwise identical to the single-process run", "[mpi][slow]") {
     REQUIRE(mpi_size() == 1);  // this test process itself runs without MPI
     if (!mpi_compiled()) {
-        WARN("stalk_uq built without MPI: check skipped");
-        return;
+        // not a pass: exit code 77, which CTest reports as "skipped" (SKIP_RETURN_CODE in tests/CMakeLists.txt)
+        std::fprintf(stderr, "stalk_uq built without MPI (libopenmpi-dev not found at configure time): test skipped\n");
+        std::exit(77);
     }
     REQUIRE(std::system("command -v mpirun > /dev/null 2>&1") == 0);
     const fs::path exe = driver();

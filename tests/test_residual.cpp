@@ -18,13 +18,14 @@ struct Rng {
 };
 }  // namespace
 
-TEST_CASE("white noise is not called structured more often than alpha", "[residual]") {
-    // 400 white residuals of 80 points: under H0 each of the two tests rejects with probability
-    // ~alpha = 0.05 (normal/chi-square approximations), the union with at most 2 alpha = 0.10.
-    // Binomial sd of the rejection share over 400 trials <= sqrt(0.1*0.9/400) = 0.015: assert < 0.10 + 3 sd.
+TEST_CASE("on white noise each whiteness test rejects at about alpha, the union at most 2 alpha", "[residual]") {
+    // 400 white residuals of 80 points: under H0 the runs test and Ljung-Box each reject with
+    // probability ~alpha = 0.05 (normal and chi-square approximations); "structured" is their union,
+    // at most 2 alpha. Binomial sd of a rejection share over 400 trials: sqrt(0.05 0.95 / 400) = 0.011,
+    // sqrt(0.1 0.9 / 400) = 0.015 for the union.
     Rng rng(7);
     const int trials = 400, n = 80;
-    int structured = 0;
+    int structured = 0, runs_rejects = 0, lb_rejects = 0;
     double chi2_p_sum = 0;
     std::vector<double> x(n), meas(n), sim(n, 0.0), sigma(n, 2.0);
     for (int k = 0; k < n; ++k) x[k] = 0.001 * k;
@@ -32,10 +33,19 @@ TEST_CASE("white noise is not called structured more often than alpha", "[residu
         for (int k = 0; k < n; ++k) meas[k] = 2.0 * rng.normal();
         const ResidualStats s = residual_stats("bending", x, meas, sim, sigma, {}, 0.05);
         structured += s.structured ? 1 : 0;
+        runs_rejects += s.runs_p < 0.05 ? 1 : 0;
+        lb_rejects += s.ljung_box_p < 0.05 ? 1 : 0;
         chi2_p_sum += s.chi2_p;
     }
-    CHECK(structured / double(trials) < 0.10 + 3 * 0.015);
-    CHECK(structured / double(trials) > 0.02);  // the tests are not vacuous
+    const double sd1 = std::sqrt(0.05 * 0.95 / trials), sd2 = std::sqrt(0.1 * 0.9 / trials);
+    INFO("runs test " << runs_rejects / double(trials) << ", Ljung-Box " << lb_rejects / double(trials) << ", union "
+                      << structured / double(trials));
+    // each test at its level: 4 sd (the approximations' own error at n = 80 is well below that)
+    CHECK(std::abs(runs_rejects / double(trials) - 0.05) < 4 * sd1);
+    CHECK(std::abs(lb_rejects / double(trials) - 0.05) < 4 * sd1);
+    // the union between alpha and 2 alpha (3 sd)
+    CHECK(structured / double(trials) < 0.10 + 3 * sd2);
+    CHECK(structured / double(trials) > 0.05 - 3 * sd1);
     // chi2 p-values are uniform under H0: mean 0.5, sd of the mean sqrt(1/12/400) = 0.0144
     CHECK(chi2_p_sum / trials == Approx(0.5).margin(4 * 0.0144));
 }
