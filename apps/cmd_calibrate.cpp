@@ -180,7 +180,12 @@ void print_result(const CalibrationResult& r, double cov, const fs::path& dir) {
 int cmd_calibrate(const CalibrateArgs& a) {
     if (a.threads > 0) omp_set_num_threads(a.threads);
     const StudyConfig cfg = load_config(a.config);
-    const double cov = a.cov.value_or(cfg.material.strength.cov_tensile);
+    const auto& st = cfg.material.strength;
+    if (!a.cov && !(st.cov_compressive == st.cov_tensile && st.cov_tensile == st.cov_shear))
+        throw std::invalid_argument((a.config.empty() ? std::string("the default configuration") : a.config) + ": /material/strength/cov_compressive, cov_tensile and cov_shear " +
+                                    "differ (" + std::to_string(st.cov_compressive) + ", " + std::to_string(st.cov_tensile) +
+                                    ", " + std::to_string(st.cov_shear) + "); calibrate fits one CoV for all three: give --cov");
+    const double cov = a.cov.value_or(st.cov_tensile);
     if (!(cov >= 0 && cov <= 1)) throw std::invalid_argument("--cov must be in [0, 1] (got " + std::to_string(cov) + ")");
     const MeasuredSet meas = measured_for(a, cfg);
     const CalibrationResult r = calibrate_into(a.out, cfg, meas, cov, a);

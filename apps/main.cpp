@@ -5,7 +5,7 @@
 //   stalk demo [--out DIR] [--config FILE] [--seed N] [--threads N] [--quiet]
 //   stalk config [--out FILE] [--config FILE] [--seed N]
 //   stalk make-reference [--out DIR] [--quiet]
-//   stalk calibrate --cov X --out DIR [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
+//   stalk calibrate [--cov X] --out DIR [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
 //   stalk study --out DIR [--cov X] [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
 //   stalk convergence [--out DIR] [--config FILE] [--threads N] [--cov X] [--seeds 1 2 3] [--test T ...]
 //   stalk report --in DIR [--quiet]
@@ -267,7 +267,7 @@ int main(int argc, char** argv) {
     add_common(ref, ref_c, false, "measured-set folder (default: measurements/cornstalk; set.json is left as is)");
 
     app::CalibrateArgs cal_a, study_a, conv_a;
-    double cal_cov = 0.8, study_cov = 0;
+    double cal_cov = 0, study_cov = 0;
     auto add_cal = [](CLI::App* cmd, app::CalibrateArgs& a, bool resume) {
         cmd->add_option("--config", a.config, "study configuration (JSON; absent keys take their defaults)")->check(CLI::ExistingFile);
         cmd->add_option("--out", a.out, "results folder")->required();
@@ -281,8 +281,10 @@ int main(int argc, char** argv) {
     };
     CLI::App* cal = cli.add_subcommand("calibrate", "recalibrate the mean bond strengths at one CoV against all three tests");
     add_cal(cal, cal_a, true);
-    CLI::Option* cal_cov_opt = cal->add_option("--cov", cal_cov, "coefficient of variation of the three strengths")
-                                   ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+    CLI::Option* cal_cov_opt =
+        cal->add_option("--cov", cal_cov, "coefficient of variation of the three strengths (default: the config's "
+                                          "/material/strength CoV, which must then be one value)")
+            ->check(CLI::Range(0.0, 1.0));
     CLI::App* study = cli.add_subcommand("study", "calibrate every CoV of /calibration/covs and write the comparison table");
     add_cal(study, study_a, true);
     CLI::Option* study_cov_opt = study->add_option("--cov", study_cov, "run only this CoV")->check(CLI::Range(0.0, 1.0));
@@ -358,8 +360,7 @@ int main(int argc, char** argv) {
         if (*ref) return cmd_make_reference(ref_c);
         if (*cal) {
             cal_a.command = command;
-            cal_a.cov = cal_cov;  // default 0.8
-            (void)cal_cov_opt;
+            if (cal_cov_opt->count()) cal_a.cov = cal_cov;
             return app::cmd_calibrate(cal_a);
         }
         if (*study) {

@@ -16,8 +16,12 @@ inst = json.load(open(sys.argv[1])); schema = json.load(open(sys.argv[2]))
 jsonschema.validate(inst, schema)
 assert inst["evaluations"] == 3 and len(inst["history"]) == 3, "3 evaluations expected"
 assert inst["seeds"] == [1]
+# the best point is the smallest objective of the history, and no worse than the start
+objs = [h["objective"] for h in inst["history"]]
+assert inst["best"]["objective"] == min(objs) and inst["best"]["objective"] <= objs[0], (inst["best"], objs)
 print("results.json valid:", inst["nlopt"]["message"], inst["best"]["objective"])
 PY
+cp "$out/c/results.json" "$out/first_results.json"
 test -s "$out/c/best_bending.csv" || fail "best_bending.csv missing"
 test -f "$out/c/vtk/bending/particles.pvd" || fail "vtk series missing"
 [ "$(wc -l < "$out/c/history.jsonl")" -eq 3 ] || fail "history must hold 3 lines"
@@ -28,7 +32,9 @@ grep -q "0 evaluations (+3 replayed)" "$out/log2" || fail "resume did not replay
 /usr/bin/python3 -c "
 import json,sys
 a=json.load(open('$out/c/results.json'))
+f=json.load(open('$out/first_results.json'))
 assert a['replayed']==3 and a['evaluations']==0, a['replayed']
+assert a['best']['objective']==f['best']['objective'] and a['best']['parameters']==f['best']['parameters'], (a['best'], f['best'])
 "
 
 # bad input: exit 2 with file, field and rule
@@ -38,7 +44,13 @@ printf '{"calibration": {"seeds": []}}' > "$out/bad.json"
 "$stalk" calibrate --cov 0.4 --config "$out/bad.json" --out "$out/x" 2> "$out/err2"; rc2=$?
 printf '{"calibration": {"local_algorithm": "LN_NOPE"}}' > "$out/bad2.json"
 "$stalk" calibrate --cov 0.4 --config "$out/bad2.json" --out "$out/x" 2> "$out/err3"; rc3=$?
+# without --cov the config's CoV is used, and it must be one value for the three strengths
+printf '{"material": {"strength": {"cov_compressive": 0.2, "cov_tensile": 0.4, "cov_shear": 0.4}}}' > "$out/bad3.json"
+"$stalk" calibrate --config "$out/bad3.json" --out "$out/x" 2> "$out/err4"; rc4=$?
 set -e
+[ $rc4 -eq 2 ] && grep -q "bad3.json: /material/strength/cov_compressive, cov_tensile and cov_shear differ" "$out/err4" ||
+  fail "differing CoVs without --cov: rc $rc4 $(cat "$out/err4")"
+test ! -e "$out/x" || fail "a refused calibration left $out/x behind"
 [ $rc1 -eq 2 ] || fail "--cov 1.5 must exit 2 (got $rc1)"
 [ $rc2 -eq 2 ] && grep -q "bad.json: /calibration/seeds" "$out/err2" || fail "empty seeds: $(cat "$out/err2")"
 [ $rc3 -eq 2 ] && grep -q "bad2.json: /calibration/local_algorithm" "$out/err3" && grep -q "LN_NOPE" "$out/err3" || fail "bad algorithm: $(cat "$out/err3")"
@@ -54,7 +66,9 @@ test -s "$out/s/study.md" || fail "study.md missing"
 import json, sys
 s = json.load(open(sys.argv[1]))
 assert [r["cov"] for r in s["rows"]] == [0.0, 0.4], s["rows"]
-assert s["best_cov"]["overall"] in (0.0, 0.4)
+# the overall best CoV is the row with the smallest reported objective
+best = min(s["rows"], key=lambda r: r["objective"])
+assert s["best_cov"]["overall"] == best["cov"], (s["best_cov"], [(r["cov"], r["objective"]) for r in s["rows"]])
 assert abs(s["measured_cutting_work"]["mean_J"] - 1.0) < 1e-12
 PY
 grep -q "| 0.4 |" "$out/s/study.md" || fail "study.md lacks the CoV 0.4 row"
@@ -105,7 +119,7 @@ assert d["schema_version"] == "stalk-diagnosis/1"
 assert {c["effect"] for c in d["rounds"][0]["candidates"]} == {"compliance", "seating"}
 for c in d["rounds"][0]["candidates"]:
     assert 0 <= c["p"] <= 1 and 0 <= c["p_adjusted"] <= 1 and c["rank"] in (1, 2)
-assert d["conclusion"] == "no effect found" or d["found"]
+assert bool(d["found"]) == (d["conclusion"] != "no effect found"), (d["found"], d["conclusion"])
 assert set(d["initial"]["errors"]) == {"bending", "compression", "cutting"}
 PY
 test -s "$out/d/residual_bending.csv" && test -s "$out/d/plots/diagnosis_residual_bending.png" || fail "diagnose outputs missing"
