@@ -302,7 +302,7 @@ int main(int argc, char** argv) {
     ens->add_flag("--quiet,-q", ens_a.quiet, "no progress output");
     app::ReportArgs rep_a;
     CLI::App* rep = cli.add_subcommand("report", "plots (PNG, SVG) and a Markdown + HTML summary of a results folder");
-    rep->add_option("--in", rep_a.in, "results folder of calibrate, study or ensemble")->required();
+    rep->add_option("--in", rep_a.in, "results folder of calibrate, study, ensemble or diagnose")->required();
     rep->add_flag("--quiet,-q", rep_a.quiet, "no output but errors");
     CLI::App* conv = cli.add_subcommand("convergence", "is the loading quasi-static? each test at its speed and at half of it");
     add_cal(conv, conv_a, false);
