@@ -85,6 +85,8 @@ TEST_CASE("machine compliance: the recorded slope is that of springs in series, 
     REQUIRE(rigid.peak_force > F2);
     const double k0 = (F2 - F1) / (x_at_force(rigid, F2) - x_at_force(rigid, F1));
     INFO("k0 = " << k0 << " N/m");
+    // (c = 1e-8 changes the slope by c k0 = 0.2 %, inside the tolerance: that case checks that a tiny
+    // spring leaves the curve as it is, not that it is applied; 1e-5 and 1e-4 change it 2.7x and 19x)
     for (double c : {1e-8, 1e-5, 1e-4}) {
         BendingProtocol q = p;
         q.machine_compliance = c;
@@ -104,6 +106,38 @@ TEST_CASE("machine compliance: the recorded slope is that of springs in series, 
     }
 }
 
+TEST_CASE("machine compliance in compression: the recorded secant slope is that of springs in series", "[lab][effects]") {
+    // As for bending: quasi-statically (local damping, unbreakable frictionless bonds, plates touching
+    // from the start) the secant slope between two force levels of the crosshead curve is 1/(1/k0 + c)
+    // exactly. x is the crosshead travel as a fraction of D.
+    const SpecimenSpec spec = small_specimen();
+    const MaterialSpec mat = unbreakable_frictionless();
+    RunOptions opt;
+    opt.simulation.local_damping = 0.7;
+    CompressionProtocol p;
+    p.speed = 0.005;
+    p.unload = false;
+    p.end_deflection = 60e-6 / spec.diameter;
+    p.sample_every = p.end_deflection / 200;
+    const TestRun rigid = run_compression(spec, mat, p, 1, opt);
+    const double F2 = 0.8 * rigid.peak_force, F1 = 0.4 * rigid.peak_force;  // away from the start transient
+    const double k0 = (F2 - F1) / ((x_at_force(rigid, F2) - x_at_force(rigid, F1)) * spec.diameter);
+    INFO("k0 = " << k0 << " N/m, window " << F1 << " - " << F2 << " N");
+    for (double c : {1e-6, 1e-5}) {  // c k0 about 0.45 and 4.5
+        CompressionProtocol q = p;
+        q.machine_compliance = c;
+        q.end_deflection = p.end_deflection + 1.3 * c * rigid.peak_force / spec.diameter;
+        q.sample_every = q.end_deflection / 200;
+        const TestRun soft = run_compression(spec, mat, q, 1, opt);
+        REQUIRE(soft.peak_force > F2);
+        const double k = (F2 - F1) / ((x_at_force(soft, F2) - x_at_force(soft, F1)) * spec.diameter);
+        const double expect = 1.0 / (1.0 / k0 + c);
+        INFO("c = " << c << " m/N: slope " << k << " N/m, springs in series " << expect << " N/m, max kinetic ratio "
+                    << soft.max_kinetic_ratio);
+        CHECK(k == Approx(expect).epsilon(0.02));  // as bending's: the tool-body transient is over in the window
+    }
+}
+
 TEST_CASE("machine compliance: compression is stable from 1e-8 to 1e-4 m/N", "[lab][effects]") {
     const SpecimenSpec spec = small_specimen();
     MaterialSpec mat;  // with friction and breakable bonds
@@ -120,7 +154,7 @@ TEST_CASE("machine compliance: compression is stable from 1e-8 to 1e-4 m/N", "[l
                     << " steps in " << r.wall_seconds << " s");
         CHECK(std::isfinite(r.peak_force));
         CHECK(r.peak_force > 0);
-        // the last loading sample: the plate lags the crosshead by c F at most (quasi-static), never leads it
+        // the run went through: loading to the end deflection and the unloading branch recorded
         CHECK(r.curve.back().branch == 1);
         if (c == 1e-8) CHECK(r.peak_force == Approx(rigid.peak_force).epsilon(0.05));
         else CHECK(r.peak_force < rigid.peak_force);  // the compliant machine reaches less deformation
@@ -217,7 +251,7 @@ TEST_CASE("gravity: the specimen on the bending supports settles to a support re
     }
 }
 
-TEST_CASE("tool friction acts at the supports, the anvil, the plates and the knife", "[lab][effects]") {
+TEST_CASE("tool friction dissipates in every test (bending supports and anvil, plates, knife)", "[lab][effects]") {
     // (all tools go through ContactSet::apply_tools with make_contact_pair(particle, tool.material))
     // every tool's contact pair takes its friction from MaterialSpec::tool (mean with the particles'):
     // with particle friction 0 and tool friction mu, the dissipated friction energy is zero only for mu = 0
