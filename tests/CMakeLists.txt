@@ -31,10 +31,14 @@ endforeach()
 # test_diagnose_lab holds seven end-to-end diagnoses (about 9 min on one core in all, more than every other
 # test together): two ctest entries of four and three cases (Catch test specs; a comma is OR) so that `ctest -j2` runs
 # them side by side instead of leaving one core idle behind it.
-add_test(NAME test_diagnose_lab_a COMMAND test_diagnose_lab
+set(STALK_LAB_HALF_A
   "hidden bond softening is found*,null data*,seating and compliance hidden*,the diagnosis is the same with 1 and 2 threads")
-add_test(NAME test_diagnose_lab_b COMMAND test_diagnose_lab
-  "hidden machine compliance*,a hidden seating offset*,two hidden effects*")
+set(STALK_LAB_HALF_B "hidden machine compliance*,a hidden seating offset*,two hidden effects*")
+add_test(NAME test_diagnose_lab_a COMMAND test_diagnose_lab "${STALK_LAB_HALF_A}")
+add_test(NAME test_diagnose_lab_b COMMAND test_diagnose_lab "${STALK_LAB_HALF_B}")
+# the two patterns together list every case exactly once (a renamed case cannot drop out unseen)
+add_test(NAME lab_halves COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/lab_halves.sh $<TARGET_FILE:test_diagnose_lab>
+  "${STALK_LAB_HALF_A}" "${STALK_LAB_HALF_B}")
 # Under the sanitizers each half takes 75-100 min on one core (session 11's single cases: 384-2657 s),
 # more than the other tests' limit: 4 h.
 set(STALK_LAB_TIMEOUT ${STALK_TEST_TIMEOUT})
