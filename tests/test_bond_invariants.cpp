@@ -113,6 +113,7 @@ TEST_CASE("a free bonded cluster conserves linear and angular momentum", "[bond]
     // round-off: 1e4 steps x ~1e-16 per operation, relative to the sum of |momenta|
     CHECK((linear_momentum(sim.state) - p0).norm() < 1e-10 * pscale);
     CHECK((angular_momentum(sim.state) - l0).norm() < 1e-10 * lscale);
+    // the bonds have no strength limits: a break here could only come from a non-finite stress
     CHECK(sim.bonds.intact_count() == sim.bonds.size());
 }
 

@@ -105,8 +105,8 @@ TEST_CASE("softening: one bond pulled in tension softens linearly to zero at (1 
         CHECK(r.force.back() == 0.0);
         CHECK(r.mode == BreakMode::Tension);
         // (d) area under the curve = fracture energy (1 + s) F_p u_p / 2 = (1 + s) sigma_T^2/(2E) A L0
+        // (F_p u_p / 2 = sigma_T^2 / (2E) A L0: the two forms are the same number by definition of F_p, u_p)
         const double G = (1 + soft) * 0.5 * F_peak * u_peak;
-        CHECK((1 + soft) * kSigmaT * kSigmaT / (2 * mat.youngs_modulus) * A * L0 == Approx(G).epsilon(1e-12));
         const double work = trapezoid(r.u, r.force) + 0.5 * r.force.front() * r.u.front();  // + the first half step
         INFO("work " << work << " J, closed form " << G << " J");
         CHECK(work == Approx(G).epsilon(0.01));

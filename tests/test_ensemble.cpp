@@ -341,6 +341,16 @@ TEST_CASE("a small DEM ensemble gives identical results with 1 and 2 OpenMP thre
     CHECK(rep.coverage[0].in_quantile_band == 1.0);
     CHECK(rep.coverage[0].in_prediction_band == 1.0);
     CHECK(rep.coverage[0].in_mean_ci == 1.0);
+    // and a measurement far above every band from the middle of the grid on: the shares are exactly
+    // those of the first half (the bands are not "always covered")
+    const std::size_t m = meas.bending->y.size(), half = m / 2;
+    for (std::size_t j = half; j < m; ++j) meas.bending->y[j] += 1e3 * peak;
+    const ScatterReport off = scatter_test(on_grid, meas);
+    REQUIRE(off.coverage.size() == 1);
+    const double share = static_cast<double>(half) / static_cast<double>(m);
+    CHECK(off.coverage[0].in_quantile_band == Approx(share).epsilon(1e-12));
+    CHECK(off.coverage[0].in_prediction_band == Approx(share).epsilon(1e-12));
+    CHECK(off.coverage[0].in_mean_ci == Approx(share).epsilon(1e-12));
     CHECK_FALSE(rep.has_cutting);
     REQUIRE(rep.convergence.size() == 1);
     CHECK(rep.convergence[0].n == std::vector<int>{2, 3, 4});
