@@ -81,7 +81,9 @@ constexpr double kCrushTime = 2e-3;  // [s] plates close by 2 * 0.5 m/s * 2 ms =
 struct Trace {
     AlignedVector<Vec3> x, v, w;
     std::vector<Vec3> tool_forces;  // both plates, sampled during the run
-    std::vector<double> energies;   // every term of the energy account and the contact sums, sampled
+    std::vector<double> energies;   // the energy account's running terms and the contact sums, sampled
+    std::vector<double> q;          // orientations at the end (quaternion coefficients)
+    std::vector<double> final_energy;  // the stored terms at the end (update_energy: bond strain, contact, gravity)
     std::vector<BreakEvent> breaks;
     std::size_t active_contacts_max = 0;
     std::size_t initially_broken = 0;
@@ -144,6 +146,10 @@ Trace crush(const TubeSpec& spec, int threads, Driver driver = Driver::Run) {
     tr.x = sim.state.x;
     tr.v = sim.state.v;
     tr.w = sim.state.w;
+    for (const Quat& q : sim.state.q)
+        for (int c = 0; c < 4; ++c) tr.q.push_back(q.coeffs()[c]);
+    const EnergyAccount& e = sim.update_energy();
+    tr.final_energy = {e.kinetic, e.bond_strain, e.contact_elastic, e.gravity_potential, e.initial};
     tr.breaks = sim.bonds.breaks;
     omp_set_num_threads(saved);
     return tr;
@@ -177,6 +183,8 @@ void check_same(const Trace& one, const Trace& two) {
     CHECK(count_mismatches(one.x, two.x) == 0);
     CHECK(count_mismatches(one.v, two.v) == 0);
     CHECK(count_mismatches(one.w, two.w) == 0);
+    CHECK(count_mismatches(one.q, two.q) == 0);
+    CHECK(count_mismatches(one.final_energy, two.final_energy) == 0);
     CHECK(count_mismatches(one.tool_forces, two.tool_forces) == 0);
     CHECK(one.tool_forces.size() == two.tool_forces.size());
     CHECK(same_breaks(one.breaks, two.breaks));
