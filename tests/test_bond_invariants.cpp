@@ -222,3 +222,35 @@ TEST_CASE("bond parameters are validated with field, rule and value", "[bond][va
     m.radius_multiplier = 0;
     CHECK_THROWS_WITH(validate(m), Catch::Contains("bond.radius_multiplier"));
 }
+
+TEST_CASE("a broken bond transmits nothing: after the break the pulled sphere moves freely", "[bond][breakage]") {
+    // Two touching spheres, the first clamped, the second pulled away at constant speed by its initial
+    // velocity: the bond decelerates it until the tension criterion breaks it. From then on nothing acts
+    // on the free sphere (contacts are off, and the spheres separate anyway), so the leapfrog keeps its
+    // velocity and spin bitwise and moves it by v dt per step.
+    Simulation sim;
+    const double R = 1e-3, rho = 1000;
+    sim.state.add_sphere(Vec3::Zero(), R, rho);
+    sim.state.add_sphere(Vec3(2 * R, 0, 0), R, rho);
+    sim.state.dof[0] = kFixAll;
+    BondMaterial mat;
+    sim.bonds.add(sim.state, 0, 1, mat, BondLimits{1e15, 1e6, 1e15});  // tension 1 MPa, the others unbreakable
+    sim.options.contacts = false;
+    sim.state.v[1] = Vec3(5.0, 0.3, 0.0);  // mostly axial, a little shear and bending
+    sim.initialize();
+    std::size_t steps = 0;
+    while (sim.bonds.breaks.empty() && steps < 100000) {
+        sim.step();
+        ++steps;
+    }
+    REQUIRE(sim.bonds.breaks.size() == 1);
+    CHECK(sim.bonds.intact_count() == 0);
+    CHECK(sim.state.v[1].x() < 5.0);  // the bond did act before it broke
+    sim.step();  // the step after the break: the broken bond's last loads are not applied again
+    const Vec3 v = sim.state.v[1], w = sim.state.w[1], x = sim.state.x[1];
+    for (int k = 0; k < 200; ++k) sim.step();
+    CHECK(sim.state.v[1] == v);
+    CHECK(sim.state.w[1] == w);
+    CHECK((sim.state.x[1] - (x + 200 * sim.dt() * v)).norm() < 1e-12 * x.norm());  // 200 additions of v dt
+    CHECK(sim.state.x[0] == Vec3::Zero());
+}
