@@ -92,10 +92,10 @@ TEST_CASE("Hertz impact without damping matches the closed forms", "[hertz_mindl
         for (double v0 : {0.1, 1.0}) {
             const ImpactResult r = impact(*pair, pair->m_star, v0);
             // Verlet error on this smooth conservative problem is O((dt/t_c)^2) ~ 1e-7 and the closed-form
-            // constant 2.868 is rounded at 1e-4: 2 % is a loose bound that still catches any wrong factor.
-            CHECK(r.contact_time == Approx(hertz_contact_time(*pair, v0)).epsilon(0.02));
-            CHECK(r.max_overlap == Approx(hertz_max_overlap(*pair, v0)).epsilon(0.02));
-            CHECK(r.restitution == Approx(1.0).epsilon(0.02));
+            // constant 2.868 is rounded at 1e-4: 1e-3 (the issue asks for 2 %).
+            CHECK(r.contact_time == Approx(hertz_contact_time(*pair, v0)).epsilon(1e-3));
+            CHECK(r.max_overlap == Approx(hertz_max_overlap(*pair, v0)).epsilon(1e-3));
+            CHECK(r.restitution == Approx(1.0).epsilon(1e-3));
             CHECK(r.energy_error < 1e-4);
         }
     }
@@ -112,10 +112,12 @@ TEST_CASE("Damped Hertz impact recovers the requested restitution exactly", "[he
                 const ImpactResult r = impact(*pair, pair->m_star, v0);
                 // The mapping is converged to ~1e-12; the remaining error is the time discretisation: the
                 // dashpot uses a first-order predicted velocity, error ~ dt/t_c = 5e-4 << 2 %.
-                CHECK(r.restitution == Approx(e).epsilon(0.02));
                 CHECK(r.restitution == Approx(e).epsilon(5e-4));  // observed ~6e-5 (e = 0.5), ~8e-6 (e = 0.9)
                 CHECK(r.min_normal_force >= 0.0);                 // never attractive
-                CHECK(r.energy_error < 1e-2);                     // damping_power accounts for the loss
+                // damping_power accounts for the loss: the energy lost by the impact (1 - e^2 of the
+                // kinetic energy, 75 % at e = 0.5) equals the dissipation booked, up to the dashpot's
+                // first-order velocity (the same dt/t_c = 5e-4 per step, not accumulating): 1e-2
+                CHECK(r.energy_error < 1e-2);
             }
         }
     }
@@ -136,7 +138,9 @@ TEST_CASE("Restitution mapping round trip and comparison with EDEM's linear mapp
         CHECK(e < previous);
         previous = e;
     }
-    // EDEM's linear-spring mapping over-predicts e for the Hertz spring (the reason for the exact mapping)
+    // EDEM's linear-spring mapping over-predicts e for the Hertz spring (the reason for the exact mapping):
+    // its damping for e = 0.5 gives e = 0.5503 with the Hertz spring (0.54: 0.04 clear of 0.5, against
+    // the exact mapping's round-trip error of 1e-8 above)
     CHECK(restitution_for_damping(edem_damping_for_restitution(0.5)) > 0.54);
     CHECK_THROWS_WITH(damping_for_restitution(0.0), Catch::Contains("restitution must be in (0, 1] (got 0)"));
     CHECK_THROWS_WITH(restitution_for_damping(-1.0), Catch::Contains("beta must be >= 0"));
