@@ -106,9 +106,18 @@ TEST_CASE("Resample gives the normal truncated at 0", "[bond_strength]") {
         const double S = spec.mean_tensile, sigma = zeta * S, alpha = -1.0 / zeta;
         const double lambda = gsl_ran_ugaussian_pdf(alpha) / gsl_cdf_ugaussian_Q(alpha);
         const double mean_t = S * (1 + zeta * gsl_ran_ugaussian_pdf(1 / zeta) / gsl_cdf_ugaussian_P(1 / zeta));
-        REQUIRE(mean_t == Approx(S + sigma * lambda).epsilon(1e-12));  // the two textbook forms agree
+        REQUIRE(mean_t == Approx(S + sigma * lambda).epsilon(1e-12));  // self-check: the two textbook forms agree
         const double sd_t = sigma * std::sqrt(1 + alpha * lambda - lambda * lambda);
-        CHECK(std::fabs(moments(v).mean - mean_t) < 4 * sd_t / std::sqrt(double(kN)));  // 4 SE of the mean
+        const Moments mo = moments(v);
+        CHECK(std::fabs(mo.mean - mean_t) < 4 * sd_t / std::sqrt(double(kN)));  // 4 SE of the mean
+        // the sd of the truncated normal too: SE of a sample sd by the delta method, s sqrt((kurtosis - 1)
+        // / (4 n)), with the sample's own kurtosis (the truncated law's is not 3)
+        double m4 = 0;
+        for (double x : v) m4 += std::pow(x - mo.mean, 4);
+        const double kurtosis = m4 / static_cast<double>(kN) / std::pow(mo.sd, 4);
+        const double se_sd = mo.sd * std::sqrt((kurtosis - 1) / (4.0 * static_cast<double>(kN)));
+        INFO("sd " << mo.sd << " against " << sd_t << " (SE " << se_sd << ", kurtosis " << kurtosis << ")");
+        CHECK(std::fabs(mo.sd - sd_t) < 4 * se_sd);
         CHECK(report.resampled ==
               report.nonpositive_compressive + report.nonpositive_tensile + report.nonpositive_shear);
         CHECK(report.broken_from_start == 0);
