@@ -186,6 +186,21 @@ TEST_CASE("config: defaults and round trip", "[config]") {
         CHECK(r.seed == 12345678901234567ULL);
         CHECK(r.material.strength.distribution == StrengthDistribution::Weibull);
         CHECK(r.run.simulation.particle_material.friction == 0.4);  // the simulation uses the particle material
+        // a few members read directly (the round trip above compares to_json with itself: a field that
+        // to_json and load_config both left out would pass it)
+        CHECK(r.cutting.knife_height == 0.04);
+        CHECK(r.cutting.release_angle_deg == 120);
+        CHECK(r.compression.seating_offset == 3e-4);
+        CHECK(r.bending.machine_compliance == 1e-6);
+        CHECK(r.calibration.optimiser.local_algorithm == "LN_BOBYQA");
+        CHECK(r.calibration.space.fit_modulus);
+        CHECK(r.calibration.objective.seeds == std::vector<std::uint64_t>{7, 8, 9});
+        CHECK(r.diagnosis.noise_members == 9);
+        CHECK(r.diagnosis.profile_expand == 1);
+        CHECK_FALSE(r.diagnosis.holdout);
+        CHECK(r.diagnosis.polish_tolerance == 2.5);
+        CHECK(r.diagnosis.candidates.front() == "seating");
+        CHECK(r.covs == std::vector<double>{0.1, 0.3, 0.5, 0.7, 0.9, 0.95});
     }
     SECTION("apps/default_config.json is exactly the default written by `stalk config`") {
         const fs::path shipped = fs::path(STALK_TEST_DATA_DIR) / ".." / ".." / "apps" / "default_config.json";
