@@ -53,6 +53,10 @@ TEST_CASE("linear static: cantilever chain reproduces the Timoshenko closed form
         // a transverse direction
         const Vec3 t = axis.unitOrthogonal();
         const double P = 0.37;
+        // Tolerances 1e-9: the chain's linear static solution is the discrete Timoshenko beam, which for
+        // end loads is exact (the bond element is the exact Timoshenko element), so what remains is the
+        // LDLT solve's round-off, ~1e-13 relative for these 6n unknowns; 1e-9 leaves room for the
+        // conditioning (the residual is checked to 1e-12 below).
         {
             const LinearStaticResult r = solve_linear_static(sim, {PointLoad{tip, P * t, Vec3::Zero()}}, clamp(0));
             const double expect = P * L * L * L / (3 * E * I) + P * L / (kappa * G * A);
@@ -155,6 +159,10 @@ TEST_CASE("linear static: element stiffness is the linearisation of the bond for
         for (int c = 0; c < 12; ++c) sc[c] = (c / 3) % 2 == 0 ? L : 1.0;
         const Matrix12d Ks = sc.asDiagonal() * K * sc.asDiagonal(), Fs = sc.asDiagonal() * Kfd * sc.asDiagonal();
         INFO("pose " << pose << "\nK=\n" << Ks << "\nFD=\n" << Fs);
+        // central differences with steps hu = 1e-9 m (5e-7 of the bond length) and hr = 1e-6 rad:
+        // truncation O(h^2) ~ 1e-12 relative, round-off eps |F| / h, 1e-10 of K for an unloaded pose and
+        // more where the pose preloads the bond (its force enters the difference); 1e-6 bounds both with
+        // margin, and a wrong or missing term of K (material or geometric) is orders larger
         CHECK((Ks - Fs).norm() <= 1e-6 * Ks.norm());
         CHECK((K - K.transpose()).norm() <= 1e-12 * K.norm());
     }
