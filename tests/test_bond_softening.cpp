@@ -175,7 +175,15 @@ TEST_CASE("softening: lab bending with softening bonds is bitwise independent of
     omp_set_num_threads(1);
     REQUIRE(runs[0].curve.size() == runs[1].curve.size());
     for (std::size_t k = 0; k < runs[0].curve.size(); ++k) CHECK(runs[0].curve[k].force == runs[1].curve[k].force);
-    CHECK(runs[0].breaks.size() == runs[1].breaks.size());
+    REQUIRE(runs[0].breaks.size() == runs[1].breaks.size());
+    for (std::size_t k = 0; k < runs[0].breaks.size(); ++k) {  // the break lists, entry by entry
+        const BreakEvent &a = runs[0].breaks[k], &b = runs[1].breaks[k];
+        CHECK(a.bond == b.bond);
+        CHECK(a.time == b.time);
+        CHECK(a.mode == b.mode);
+        CHECK(a.stress_ratio == b.stress_ratio);
+    }
+    CHECK(runs[0].energy.broken_bonds == runs[1].energy.broken_bonds);  // the damage dissipation too
     INFO(runs[0].breaks.size() << " bonds broke, " << runs[0].steps << " steps");
     CHECK(!runs[0].breaks.empty());  // the damage law was exercised up to failure
     // the energy account stays closed with the damage dissipation (in broken_bonds)
