@@ -39,7 +39,7 @@ add_test(NAME test_diagnose_lab_b COMMAND test_diagnose_lab "${STALK_LAB_HALF_B}
 # the two patterns together list every case exactly once (a renamed case cannot drop out unseen)
 add_test(NAME lab_halves COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/lab_halves.sh $<TARGET_FILE:test_diagnose_lab>
   "${STALK_LAB_HALF_A}" "${STALK_LAB_HALF_B}")
-# Under the sanitizers each half takes 75-100 min on one core (session 11's single cases: 384-2657 s),
+# Under the sanitizers each half takes 90-105 min on one core (session 12: 5501 s and 6259 s),
 # more than the other tests' limit: 4 h.
 set(STALK_LAB_TIMEOUT ${STALK_TEST_TIMEOUT})
 if(STALK_SANITIZE)
