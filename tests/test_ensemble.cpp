@@ -44,18 +44,37 @@ std::vector<std::vector<double>> white_curves(gsl_rng* r, std::size_t n, const s
     return c;
 }
 
+/// The field's basis at the grid points, row j: J^-1/2 (cos(pi x_j), sin(pi x_j), ..., cos(J pi x_j), sin(J pi x_j)).
+std::vector<double> field_basis(const std::vector<double>& g, int J) {
+    std::vector<double> basis(g.size() * 2 * J);
+    for (std::size_t j = 0; j < g.size(); ++j)
+        for (int i = 0; i < J; ++i) {
+            basis[j * 2 * J + 2 * i] = std::cos((i + 1) * M_PI * g[j]) / std::sqrt(static_cast<double>(J));
+            basis[j * 2 * J + 2 * i + 1] = std::sin((i + 1) * M_PI * g[j]) / std::sqrt(static_cast<double>(J));
+        }
+    return basis;
+}
+
+/// One draw of the standardised field e (N(0, 1) coefficients in basis order) at the grid points.
+void draw_field(gsl_rng* r, const std::vector<double>& basis, int J, double* e, std::size_t points) {
+    double ab[64];
+    for (int q = 0; q < 2 * J; ++q) ab[q] = gsl_ran_gaussian(r, 1.0);
+    for (std::size_t j = 0; j < points; ++j) {
+        double v = 0;
+        for (int q = 0; q < 2 * J; ++q) v += ab[q] * basis[j * 2 * J + q];
+        e[j] = v;
+    }
+}
+
 /// n curves with a smooth stationary field e(x) = J^-1/2 sum_i (a_i cos(i pi x) + b_i sin(i pi x)),
 /// a_i, b_i ~ N(0, 1): Var e(x) = 1 at every x, strongly correlated along the curve like seed scatter.
 std::vector<std::vector<double>> smooth_curves(gsl_rng* r, std::size_t n, const std::vector<double>& g, int J = 4) {
+    const std::vector<double> basis = field_basis(g, J);
     std::vector<std::vector<double>> c(n, std::vector<double>(g.size()));
+    std::vector<double> e(g.size());
     for (auto& row : c) {
-        std::vector<double> a(J), b(J);
-        for (int i = 0; i < J; ++i) a[i] = gsl_ran_gaussian(r, 1.0), b[i] = gsl_ran_gaussian(r, 1.0);
-        for (std::size_t j = 0; j < g.size(); ++j) {
-            double e = 0;
-            for (int i = 0; i < J; ++i) e += a[i] * std::cos((i + 1) * M_PI * g[j]) + b[i] * std::sin((i + 1) * M_PI * g[j]);
-            row[j] = mu(g[j]) + sigma(g[j]) * e / std::sqrt(static_cast<double>(J));
-        }
+        draw_field(r, basis, J, e.data(), g.size());
+        for (std::size_t j = 0; j < g.size(); ++j) row[j] = mu(g[j]) + sigma(g[j]) * e[j];
     }
     return c;
 }
@@ -164,23 +183,12 @@ TEST_CASE("simultaneous bands cover whole curves at the nominal rate", "[ensembl
     // O(1/n) bias; their mean over the R experiments must lie within 5 % of it (a band 10 % too wide
     // covers about 0.98 instead of 0.95).
     const int M = 20000;
-    std::vector<double> basis(g.size() * 8);
-    for (std::size_t j = 0; j < g.size(); ++j)
-        for (int i = 0; i < 4; ++i) {
-            basis[j * 8 + 2 * i] = std::cos((i + 1) * M_PI * g[j]) / 2.0;  // J^-1/2 with J = 4
-            basis[j * 8 + 2 * i + 1] = std::sin((i + 1) * M_PI * g[j]) / 2.0;
-        }
+    const std::vector<double> basis = field_basis(g, 4);
     const auto rng_exact = make_rng(99);
-    std::vector<double> maxt(M), e(n * g.size()), ab(8);
+    std::vector<double> maxt(M), e(n * g.size());
     for (int m = 0; m < M; ++m) {
-        for (std::size_t k = 0; k < n; ++k) {
-            for (double& v : ab) v = gsl_ran_gaussian(rng_exact.get(), 1.0);
-            for (std::size_t j = 0; j < g.size(); ++j) {
-                double v = 0;
-                for (int q = 0; q < 8; ++q) v += ab[q] * basis[j * 8 + q];
-                e[k * g.size() + j] = v;  // the standardised field: mu and sigma cancel in the t ratio
-            }
-        }
+        // the standardised field (the same draws as smooth_curves): mu and sigma cancel in the t ratio
+        for (std::size_t k = 0; k < n; ++k) draw_field(rng_exact.get(), basis, 4, e.data() + k * g.size(), g.size());
         double worst = 0;
         for (std::size_t j = 0; j < g.size(); ++j) {
             double s1 = 0, s2 = 0;
