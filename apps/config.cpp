@@ -319,6 +319,8 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
         s.boolean("axial_bonds", p.axial_bonds);
         s.boolean("diagonal_bonds", p.diagonal_bonds);
         s.number("pith_modulus_ratio", p.pith_modulus_ratio);
+        s.number("transverse_modulus_ratio", p.transverse_modulus_ratio);
+        s.number("transverse_strength_ratio", p.transverse_strength_ratio);
         s.finish();
     }
     {
@@ -534,7 +536,9 @@ json to_json(const StudyConfig& c) {
                      {"ring_bonds", sp.ring_bonds},
                      {"axial_bonds", sp.axial_bonds},
                      {"diagonal_bonds", sp.diagonal_bonds},
-                     {"pith_modulus_ratio", sp.pith_modulus_ratio}};
+                     {"pith_modulus_ratio", sp.pith_modulus_ratio},
+                     {"transverse_modulus_ratio", sp.transverse_modulus_ratio},
+                     {"transverse_strength_ratio", sp.transverse_strength_ratio}};
     j["material"]["bond"] = {{"youngs_modulus_Pa", m.bond.youngs_modulus},
                              {"poisson", m.bond.poisson},
                              {"radius_multiplier", m.bond.radius_multiplier},

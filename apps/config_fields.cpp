@@ -22,6 +22,8 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"specimen.layout", "/specimen/layout"},
             {"specimen.ring_particles", "/specimen/ring_particles"},
             {"specimen.pith_modulus_ratio", "/specimen/pith_modulus_ratio"},
+            {"specimen.transverse_modulus_ratio", "/specimen/transverse_modulus_ratio"},
+            {"specimen.transverse_strength_ratio", "/specimen/transverse_strength_ratio"},
             {"material.bond.youngs_modulus", "/material/bond/youngs_modulus_Pa"},
             {"material.bond.poisson", "/material/bond/poisson"},
             {"material.bond.radius_multiplier", "/material/bond/radius_multiplier"},

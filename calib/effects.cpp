@@ -49,6 +49,23 @@ const std::vector<EffectInfo>& effect_library() {
          "a force difference that grows with the sliding at the contacts: large deflection in bending and "
          "compression, cutting work",
          0.1, -0.25, 0.7},
+        {"transverse_stiffness", "-",
+         "the rind is anisotropic: its modulus across the fibres (the bonds within a cross-section, which carry the "
+         "ring's ovalisation) differs from the modulus along them (axial bonds); gamma = ln(transverse / axial "
+         "modulus), 0 = isotropic (wood: ln 0.05-0.1 = -3.0 to -2.3)",
+         "bending, compression, cutting",
+         "compression force off in proportion to the deflection (elastic plateau slope), bending almost unchanged in "
+         "the elastic range but the cross-section's flattening under the anvil changes the approach to the peak",
+         0.3, -3.0, 0.7},
+        {"transverse_strength", "-",
+         "the rind is weaker across the fibres than along them: the strengths of the bonds within a cross-section "
+         "differ from the axial bonds'; gamma = ln(transverse / axial strength), 0 = one set of strengths (wood: "
+         "transverse strengths a tenth of the longitudinal or less)",
+         "bending, compression, cutting",
+         "compression yields at a different force than bending asks for: with one set of strengths fitted to both, "
+         "the compression peak is off one way and the bending peak the other; the crushing under the anvil and the "
+         "cutting work change with it",
+         0.3, -3.0, 0.7},
         {"gravity", "-",
          "self-weight of the specimen in the press tests (fraction of g; cutting always has gravity)",
          "bending, compression",
@@ -86,6 +103,10 @@ void apply_effect(LabSetup& lab, const std::string& name, double gamma) {
         lab.specimen.pith_modulus_ratio += gamma;
     } else if (name == "tool_friction") {
         lab.material.tool.friction = std::max(0.0, lab.material.tool.friction + gamma);
+    } else if (name == "transverse_stiffness") {
+        lab.specimen.transverse_modulus_ratio *= std::exp(gamma);  // gamma = 0: exactly the base ratio
+    } else if (name == "transverse_strength") {
+        lab.specimen.transverse_strength_ratio *= std::exp(gamma);
     } else if (name == "gravity") {
         lab.bending.gravity += gamma * 9.81;
         lab.compression.gravity += gamma * 9.81;

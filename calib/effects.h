@@ -16,6 +16,9 @@
 //                                                  of breaking at once (fracture energy instead of brittle)
 //   pith           pith/rind modulus ratio [-]      a soft bonded core inside the rind (literature ~1/17)
 //   tool_friction  added steel friction [-]         friction at supports, anvil, plates and knife
+//   transverse_stiffness  ln(transverse/axial modulus) [-]   the bonds within a cross-section (across the
+//                                                  fibres) stiffer or softer than the axial ones (along them)
+//   transverse_strength   ln(transverse/axial strength) [-]  the same for the three bond strengths
 //   gravity        fraction of g [-]                self-weight in the press tests (cutting always has it)
 #pragma once
 

@@ -24,6 +24,8 @@ void validate(const SpecimenSpec& s) {
     if (s.layout == SpecimenLayout::Ring18 && s.ring_particles < 6)
         fail_field("specimen.ring_particles", ">= 6", s.ring_particles);
     require_at_least("specimen.pith_modulus_ratio", s.pith_modulus_ratio, 0.0);
+    require_positive("specimen.transverse_modulus_ratio", s.transverse_modulus_ratio);
+    require_positive("specimen.transverse_strength_ratio", s.transverse_strength_ratio);
     if (!s.ring_bonds && !s.axial_bonds && !s.diagonal_bonds)
         throw std::invalid_argument("specimen: at least one of ring_bonds, axial_bonds, diagonal_bonds must be true");
 }
@@ -108,6 +110,7 @@ SpecimenInfo build_specimen(const SpecimenSpec& spec, const BondMaterial& bond, 
     }
     // bonds: pairs at centre distance d (within a section, within 1e-6 relative) and between sections
     std::vector<std::pair<std::uint32_t, std::uint32_t>> pairs;
+    std::vector<bool> in_section;  // the pair lies within a cross-section (across the fibres)
     const double tol = 1e-6 * d;
     for (int s = 0; s < sections; ++s) {
         const std::uint32_t off = base + static_cast<std::uint32_t>(s * per);
@@ -116,6 +119,7 @@ SpecimenInfo build_specimen(const SpecimenSpec& spec, const BondMaterial& bond, 
                 for (int b = a + 1; b < per; ++b)
                     if (std::abs((pts[a] - pts[b]).norm() - d) < tol) {
                         pairs.emplace_back(off + a, off + b);
+                        in_section.push_back(true);
                         ++info.ring_bonds;
                     }
         if (s + 1 == sections) continue;
@@ -123,20 +127,30 @@ SpecimenInfo build_specimen(const SpecimenSpec& spec, const BondMaterial& bond, 
         for (int a = 0; a < per; ++a) {
             if (spec.axial_bonds) {
                 pairs.emplace_back(off + a, nxt + a);
+                in_section.push_back(false);
                 ++info.axial_bonds;
             }
             if (spec.diagonal_bonds)
                 for (int b = 0; b < per; ++b)
                     if (b != a && std::abs((pts[a] - pts[b]).norm() - d) < tol) {
                         pairs.emplace_back(off + a, nxt + b);
+                        in_section.push_back(false);
                         ++info.diagonal_bonds;
                     }
         }
     }
     const std::vector<BondStrength> draws = draw_bond_strengths(strength, seed, pairs.size(), &info.strengths);
-    for (std::size_t k = 0; k < pairs.size(); ++k)
-        sim.bonds.add(sim.state, pairs[k].first, pairs[k].second, bond,
-                      BondLimits{draws[k].compressive, draws[k].tensile, draws[k].shear});
+    // transverse anisotropy: the in-section bonds' modulus and strengths scaled (ratio 1: untouched)
+    const bool aniso_e = spec.transverse_modulus_ratio != 1.0, aniso_s = spec.transverse_strength_ratio != 1.0;
+    BondMaterial transverse_bond = bond;
+    transverse_bond.youngs_modulus *= spec.transverse_modulus_ratio;
+    const double fs = spec.transverse_strength_ratio;
+    for (std::size_t k = 0; k < pairs.size(); ++k) {
+        BondLimits lim{draws[k].compressive, draws[k].tensile, draws[k].shear};
+        if (aniso_s && in_section[k]) lim = BondLimits{fs * lim.compressive, fs * lim.tensile, fs * lim.shear};
+        sim.bonds.add(sim.state, pairs[k].first, pairs[k].second, aniso_e && in_section[k] ? transverse_bond : bond,
+                      lim);
+    }
     if (pith) {
         // spokes to the innermost ring of the section, then the pith axis; drawn after (and independently
         // of) the rind bonds, so the rind's strengths are the same with and without a pith

@@ -44,6 +44,16 @@ struct SpecimenSpec {
     /// carries the pith cylinder inside the rind at kPithDensityRatio of the rind's apparent density;
     /// the rind and pith masses together equal `mass`.
     double pith_modulus_ratio = 0;
+    /// Transverse anisotropy of the rind [-], > 0; default 1 = isotropic (as the seed model). The bonds
+    /// within a cross-section (ring18: the ring bonds, circumferential; hexagon18: the in-plane bonds) run
+    /// across the fibres of the rind, the axial and diagonal bonds along them. The in-section bonds get
+    /// transverse_modulus_ratio x the bond Young's modulus (the shear modulus follows through the same
+    /// Poisson ratio) and transverse_strength_ratio x the drawn strengths (all three; the same normal draws,
+    /// so the means scale and the CoVs stay). Fibrous plant tissue and wood: transverse modulus and
+    /// strength well below the longitudinal ones (wood E_T/E_L ~ 0.05-0.1). A ratio of exactly 1 leaves
+    /// the bonds untouched (bitwise the seed model).
+    double transverse_modulus_ratio = 1;
+    double transverse_strength_ratio = 1;
 };
 /// Apparent density of the pith over that of the rind [-] (maize: pith ~0.1-0.2 g/cm³, rind ~1.2 g/cm³).
 constexpr double kPithDensityRatio = 0.1;

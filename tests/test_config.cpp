@@ -56,6 +56,8 @@ StudyConfig all_changed() {
     c.specimen.axial_bonds = false;
     c.specimen.diagonal_bonds = true;
     c.specimen.pith_modulus_ratio = 0.06;
+    c.specimen.transverse_modulus_ratio = 0.1;
+    c.specimen.transverse_strength_ratio = 0.3;
     c.material.bond.youngs_modulus = 2.5e9;
     c.material.bond.poisson = 0.2;
     c.material.bond.radius_multiplier = 0.8;
@@ -261,6 +263,8 @@ TEST_CASE("config: bad input names the file, the JSON path and the rule", "[conf
                              {"must be in (0, 1]", "(got 1.5)"});
         require_config_error(fixture("bad_time_step_fraction.json"), "/simulation/time_step_fraction",
                              {"must be in (0, 1]", "(got 0)"});
+        require_config_error(fixture("bad_transverse_ratio.json"), "/specimen/transverse_modulus_ratio",
+                             {"must be > 0", "(got -0.1)"});
         require_config_error(fixture("no_bonds.json"), "/specimen",
                              {"at least one of ring_bonds, axial_bonds, diagonal_bonds must be true"});
     }
