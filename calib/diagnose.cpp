@@ -392,15 +392,12 @@ void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint&
     std::size_t next = 0;
     int removing = 0;  // profiled candidates with a positive gain
     try {
-        while (next < pending.size() && removing == 0) {
-            std::vector<std::size_t> wave;
-            while (next < pending.size() && static_cast<int>(wave.size()) < opt.profile_candidates)
-                wave.push_back(pending[next++]);
+        auto run_wave = [&](const std::vector<std::size_t>& wave, const std::string& what) {
             std::vector<std::pair<std::size_t, double>> batch;
             for (std::size_t c : wave)
                 for (double g : profile_grid(cands[c], opt.profile_points)) batch.emplace_back(c, g);
-            ctx.say("  profile of " + std::to_string(wave.size()) + (chosen.empty() ? "" : " more") +
-                    " significant candidates (" + std::to_string(batch.size()) + " model points)");
+            ctx.say("  profile of " + std::to_string(wave.size()) + (chosen.empty() ? "" : " more") + " " + what + " (" +
+                    std::to_string(batch.size()) + " model points)");
             chosen.insert(chosen.end(), wave.begin(), wave.end());
             evaluate(batch);
             for (int it = 0; it < opt.profile_expand; ++it) {
@@ -418,7 +415,26 @@ void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint&
                 evaluate(batch);
             }
             for (std::size_t c : wave) removing += cands[c].profile_gain > 0 ? 1 : 0;
+        };
+        while (next < pending.size() && removing == 0) {
+            std::vector<std::size_t> wave;
+            while (next < pending.size() && static_cast<int>(wave.size()) < opt.profile_candidates)
+                wave.push_back(pending[next++]);
+            run_wave(wave, "significant candidates");
             if (structure_driven) break;
+        }
+        // the leader's near look-alikes among the significant candidates not profiled yet (one wave): the
+        // waves stop at the first gain, and a candidate whose signature is nearly the leader's (or its
+        // negative) could explain the same residual with its own physics
+        if (!structure_driven && !chosen.empty()) {
+            std::size_t lead = chosen.front();
+            for (std::size_t c : chosen)
+                if (cands[c].profile_gain > cands[lead].profile_gain) lead = c;
+            std::vector<std::size_t> near;
+            for (std::size_t k = next; k < pending.size(); ++k)
+                for (const auto& [name, r] : cands[lead].correlation)
+                    if (name == cands[pending[k]].effect && std::abs(r) >= kProfileNeighbourCorrelation) near.push_back(pending[k]);
+            if (!near.empty()) run_wave(near, "significant candidates whose signatures are nearly " + cands[lead].effect + "'s");
         }
     } catch (const std::runtime_error& e) {
         ctx.say(std::string("  profile stopped (a point failed): ") + e.what());

@@ -217,6 +217,11 @@ inline constexpr double kLookAlikeCorrelation = 0.9;
 /// least half of what the chosen one explains (the seed noise of the common-seed means makes gains that
 /// close unreliable: hidden softening, 52, was outbid by bond damping, 61).
 inline constexpr double kLookAlikeGainShare = 0.5;
+/// |first-order correlation| with the leader of the profile at or above which a significant candidate the
+/// profile waves left out is profiled as well (one more wave), so that the profile can rank it and the
+/// look-alike check can compare it (session 13: a hidden softer ring, whose signature correlates -0.886 with
+/// compliance, was never profiled because compliance's wave already removed something).
+inline constexpr double kProfileNeighbourCorrelation = 0.8;
 /// The candidates of `c` that `effect` cannot be told from: (1) whose profile correlation with it is at
 /// least kLookAlikeCorrelation and whose own profile removes at least kLookAlikeGainShare of its gain:
 /// the two effects, each at its best profiled size, change the data alike; (2) whose signature correlation with `effect`

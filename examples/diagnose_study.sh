@@ -17,6 +17,7 @@ cfg="$here/diagnose_study.json"
 mkdir -p "$out"
 declare -A size=(
   [compliance]=5e-6 [seating]=6e-4 [bond_damping]=1.0 [softening]=10 [pith]=0.06 [tool_friction]=0.7 [gravity]=1
+  [transverse_stiffness]=-1.0 [transverse_strength]=-1.0
 )
 summary="$out/summary.md"
 {
@@ -45,7 +46,7 @@ first = "-" if c is None else f"{c['effect']} (t {c['score_t']:.2f}, p_adj {c['p
 print(f"| {sys.argv[2]} | {sys.argv[4] or 'none'} | {first} | {d['conclusion']} | {worst(d['initial']):.4f} | {worst(d['final']):.4f} | {sys.argv[3]} |")
 PY
 }
-cases="${CASES:-compliance seating bond_damping softening pith tool_friction gravity two_effects null_21 null_22 null_23 null_24 null_25}"
+cases="${CASES:-compliance seating bond_damping softening pith tool_friction gravity transverse_stiffness transverse_strength two_effects null_21 null_22 null_23 null_24 null_25}"
 for c in $cases; do
   case "$c" in
     two_effects) run_case two_effects --effect compliance=5e-6 --effect seating=6e-4 ;;
