@@ -472,6 +472,7 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
         s.integer("profile_points", o.profile_points);
         s.integer("profile_candidates", o.profile_candidates);
         s.integer("profile_expand", o.profile_expand);
+        s.number("profile_neighbour_correlation", o.profile_neighbour_correlation);
         s.number("noise_floor", o.noise_floor);
         s.integer("mc_draws", o.mc_draws);
         s.unsigned64("mc_seed", o.mc_seed);

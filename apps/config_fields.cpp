@@ -83,6 +83,7 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"diagnosis.profile_points", "/diagnosis/profile_points"},
             {"diagnosis.profile_candidates", "/diagnosis/profile_candidates"},
             {"diagnosis.profile_expand", "/diagnosis/profile_expand"},
+            {"diagnosis.profile_neighbour_correlation", "/diagnosis/profile_neighbour_correlation"},
             {"diagnosis.noise_floor", "/diagnosis/noise_floor"},
             {"diagnosis.mc_draws", "/diagnosis/mc_draws"},
             {"tests.cutting.pendulum_mass", "/tests/cutting/pendulum_mass_kg"},

@@ -42,6 +42,8 @@ void validate(const DiagnoseOptions& o) {
     if (o.profile_points < 0 || o.profile_points > 9) bad("profile_points", "lie in [0, 9]", std::to_string(o.profile_points));
     if (o.profile_candidates < 1) bad("profile_candidates", "be >= 1", std::to_string(o.profile_candidates));
     if (o.profile_expand < 0 || o.profile_expand > 10) bad("profile_expand", "lie in [0, 10]", std::to_string(o.profile_expand));
+    if (!(o.profile_neighbour_correlation >= 0 && o.profile_neighbour_correlation <= 1))
+        bad("profile_neighbour_correlation", "lie in [0, 1]", fmt(o.profile_neighbour_correlation));
     for (const std::string& c : o.candidates) {
         try {
             (void)effect_info(c);
@@ -433,7 +435,7 @@ void profile(Context& ctx, std::vector<CandidateScore>& cands, const ModelPoint&
             std::vector<std::size_t> near;
             for (std::size_t k = next; k < pending.size(); ++k)
                 for (const auto& [name, r] : cands[lead].correlation)
-                    if (name == cands[pending[k]].effect && std::abs(r) >= kProfileNeighbourCorrelation) near.push_back(pending[k]);
+                    if (name == cands[pending[k]].effect && std::abs(r) >= opt.profile_neighbour_correlation) near.push_back(pending[k]);
             if (!near.empty()) run_wave(near, "significant candidates whose signatures are nearly " + cands[lead].effect + "'s");
         }
     } catch (const std::runtime_error& e) {

@@ -104,6 +104,12 @@ struct DiagnosisModel {
 DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
                          const ParameterSpace& space);
 
+/// |first-order correlation| with the leader of the profile at or above which a significant candidate the
+/// profile waves left out is profiled as well (one more wave), so that the profile can rank it and the
+/// look-alike check can compare it (session 13: a hidden softer ring, whose signature correlates -0.886 with
+/// compliance, was never profiled because compliance's wave already removed something).
+inline constexpr double kProfileNeighbourCorrelation = 0.8;
+
 struct DiagnoseOptions {
     std::vector<std::uint64_t> seeds{1, 2, 3};  ///< common seeds of model means and sensitivities
     int noise_members = 12;                     ///< seeds of the covariance ensemble (>= 3)
@@ -119,6 +125,9 @@ struct DiagnoseOptions {
     int profile_points = 3;                     ///< sizes per significant candidate in the profile (0 = rank by the score alone)
     int profile_candidates = 2;                 ///< significant candidates profiled at a time (best p first; more only while none removes anything)
     int profile_expand = 2;                     ///< doublings of a candidate's size while its best is the outermost
+    /// |first-order correlation| with the profile's leader from which a significant candidate the waves
+    /// left out is profiled too (one more wave; kProfileNeighbourCorrelation); 1 = only exact copies, in [0, 1]
+    double profile_neighbour_correlation = kProfileNeighbourCorrelation;
     double noise_floor = 1e-3;                  ///< sd floor, fraction of the test's largest |y_m|
     /// After a confirmed effect, a round whose score tests find nothing still tries its best candidate
     /// when the remainder (what no candidate signature explains, chi2 test on its dof) is significant
@@ -217,11 +226,6 @@ inline constexpr double kLookAlikeCorrelation = 0.9;
 /// least half of what the chosen one explains (the seed noise of the common-seed means makes gains that
 /// close unreliable: hidden softening, 52, was outbid by bond damping, 61).
 inline constexpr double kLookAlikeGainShare = 0.5;
-/// |first-order correlation| with the leader of the profile at or above which a significant candidate the
-/// profile waves left out is profiled as well (one more wave), so that the profile can rank it and the
-/// look-alike check can compare it (session 13: a hidden softer ring, whose signature correlates -0.886 with
-/// compliance, was never profiled because compliance's wave already removed something).
-inline constexpr double kProfileNeighbourCorrelation = 0.8;
 /// The candidates of `c` that `effect` cannot be told from: (1) whose profile correlation with it is at
 /// least kLookAlikeCorrelation and whose own profile removes at least kLookAlikeGainShare of its gain:
 /// the two effects, each at its best profiled size, change the data alike; (2) whose signature correlation with `effect`

@@ -21,6 +21,7 @@ nlohmann::json to_json(const DiagnoseOptions& o) {
             {"profile_points", o.profile_points},
             {"profile_candidates", o.profile_candidates},
             {"profile_expand", o.profile_expand},
+            {"profile_neighbour_correlation", o.profile_neighbour_correlation},
             {"noise_floor", o.noise_floor},
             {"mc_draws", o.mc_draws},
             {"mc_seed", o.mc_seed}};

@@ -143,6 +143,7 @@ StudyConfig all_changed() {
     g.profile_points = 5;
     g.profile_candidates = 3;
     g.profile_expand = 1;  // default 2
+    g.profile_neighbour_correlation = 0.7;
     g.noise_floor = 0.01;
     g.mc_draws = 500;
     g.mc_seed = 3;
@@ -199,6 +200,7 @@ TEST_CASE("config: defaults and round trip", "[config]") {
         CHECK(r.calibration.objective.seeds == std::vector<std::uint64_t>{7, 8, 9});
         CHECK(r.diagnosis.noise_members == 9);
         CHECK(r.diagnosis.profile_expand == 1);
+        CHECK(r.diagnosis.profile_neighbour_correlation == 0.7);
         CHECK_FALSE(r.diagnosis.holdout);
         CHECK(r.diagnosis.polish_tolerance == 2.5);
         CHECK(r.diagnosis.candidates.front() == "seating");

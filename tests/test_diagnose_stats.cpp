@@ -403,6 +403,49 @@ TEST_CASE("a large effect whose linearisation looks like another is ranked first
     CHECK(d.final.errors[0].error <= 0.5 * d.initial.errors[0].error);
 }
 
+TEST_CASE("a near look-alike the profile waves leave out is profiled when its signature is nearly the leader's",
+          "[diagnose]") {
+    // The case above with one candidate per wave (profile_candidates 1): compliance leads by the score, its
+    // own wave removes something, so the waves stop and the hidden seating is never profiled: the wrong
+    // effect is chosen. The neighbour wave profiles every significant candidate whose first-order signature
+    // correlates with the leader's at |r| >= profile_neighbour_correlation: seating's correlates 0.792
+    // (above), so at 0.75 it is profiled, outbids compliance by its gain and is found; at 1 it is not.
+    nonlinear_seating = true;
+    const DiagnosisModel model = synthetic_model();
+    const double size = 4 * effect_info("seating").step;
+    const OutputRows data = synthetic_data({{"seating", size}}, 5);
+    DiagnoseOptions o = fast_options();
+    o.max_effects = 1;
+    o.profile_candidates = 1;
+    auto find = [](const std::vector<CandidateScore>& c, const std::string& name) {
+        return *std::find_if(c.begin(), c.end(), [&](const CandidateScore& s) { return s.effect == name; });
+    };
+    o.profile_neighbour_correlation = 1.0;
+    const Diagnosis off = diagnose(model, data, kStart, o);
+    o.profile_neighbour_correlation = 0.75;
+    const Diagnosis on = diagnose(model, data, kStart, o);
+    nonlinear_seating = false;
+    REQUIRE(!off.rounds.empty());
+    REQUIRE(!on.rounds.empty());
+    const CandidateScore seat_off = find(off.rounds[0].candidates, "seating");
+    double r = 0;
+    for (const auto& [name, v] : find(off.rounds[0].candidates, "compliance").correlation)
+        if (name == "seating") r = v;
+    INFO("signature correlation compliance-seating " << r << "; chosen without the wave " << off.rounds[0].chosen
+                                                     << ", with it " << on.rounds[0].chosen);
+    REQUIRE(std::abs(r) >= 0.75);  // the premise: seating is a neighbour at 0.75, not at 1
+    REQUIRE(std::abs(r) < 1.0);
+    REQUIRE(seat_off.p_adjusted < o.alpha);  // significant, so the wave may take it
+    CHECK(!seat_off.profiled);
+    CHECK(off.rounds[0].chosen == "compliance");
+    const CandidateScore seat_on = find(on.rounds[0].candidates, "seating");
+    CHECK(seat_on.profiled);
+    CHECK(on.rounds[0].chosen == "seating");
+    CHECK(seat_on.profile_gain > find(on.rounds[0].candidates, "compliance").profile_gain);
+    REQUIRE(on.found.size() == 1);
+    CHECK(on.found[0] == "seating");
+}
+
 TEST_CASE("two hidden effects are both found", "[diagnose]") {
     const DiagnosisModel model = synthetic_model();
     const OutputRows data = synthetic_data({{"softening", 6.0}, {"seating", 2e-3}}, 8);
