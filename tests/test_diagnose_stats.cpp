@@ -132,6 +132,25 @@ DiagnoseOptions fast_options() {
 
 const std::vector<double> kStart{std::log(90.0), std::log(66.0), std::log(18.0)};
 
+/// The nonlinear-seating case: seating hidden at 4 screening steps, with nonlinear_seating on for the
+/// lifetime of the object (the model reads it while diagnose() runs; off again however the test ends).
+struct NonlinearSeatingCase {
+    struct Flag {
+        Flag() { nonlinear_seating = true; }
+        ~Flag() { nonlinear_seating = false; }
+        Flag(const Flag&) = delete;
+        Flag& operator=(const Flag&) = delete;
+    } flag;  // first member: on before the data are made
+    const DiagnosisModel model = synthetic_model();
+    const double size = 4 * effect_info("seating").step;
+    const OutputRows data = synthetic_data({{"seating", size}}, 5);
+    DiagnoseOptions options() const {
+        DiagnoseOptions o = fast_options();
+        o.max_effects = 1;
+        return o;
+    }
+};
+
 }  // namespace
 
 TEST_CASE("shrunk covariance recovers a known covariance and shrinks independent rows", "[diagnose]") {
@@ -347,12 +366,11 @@ TEST_CASE("a large effect whose linearisation looks like another is ranked first
     // the significant effects themselves at 0.5, 1 and 2 times their one-step estimates and ranks them by
     // the chi2 each removes (seating 24 500, compliance 8 400), so seating comes first, and the refit
     // recovers its size.
-    nonlinear_seating = true;
-    const DiagnosisModel model = synthetic_model();
-    const double size = 4 * effect_info("seating").step;
-    const OutputRows data = synthetic_data({{"seating", size}}, 5);
-    DiagnoseOptions o = fast_options();
-    o.max_effects = 1;
+    const NonlinearSeatingCase nl;
+    const DiagnosisModel& model = nl.model;
+    const double size = nl.size;
+    const OutputRows& data = nl.data;
+    DiagnoseOptions o = nl.options();
     o.profile_points = 0;  // the premise: by the score alone the wrong effect comes first
     const Diagnosis by_score = diagnose(model, data, kStart, o);
     REQUIRE(!by_score.rounds.empty());
@@ -362,7 +380,6 @@ TEST_CASE("a large effect whose linearisation looks like another is ranked first
     CHECK(!by_score.rounds[0].candidates.front().profiled);
     o.profile_points = 3;
     const Diagnosis d = diagnose(model, data, kStart, o);
-    nonlinear_seating = false;
     REQUIRE(!d.rounds.empty());
     const std::vector<CandidateScore>& c = d.rounds[0].candidates;
     INFO("first " << c[0].effect << " (gain " << c[0].profile_gain << "), second " << c[1].effect << " (gain "
@@ -410,21 +427,16 @@ TEST_CASE("a near look-alike the profile waves leave out is profiled when its si
     // effect is chosen. The neighbour wave profiles every significant candidate whose first-order signature
     // correlates with the leader's at |r| >= profile_neighbour_correlation: seating's correlates 0.792
     // (above), so at 0.75 it is profiled, outbids compliance by its gain and is found; at 1 it is not.
-    nonlinear_seating = true;
-    const DiagnosisModel model = synthetic_model();
-    const double size = 4 * effect_info("seating").step;
-    const OutputRows data = synthetic_data({{"seating", size}}, 5);
-    DiagnoseOptions o = fast_options();
-    o.max_effects = 1;
+    const NonlinearSeatingCase nl;
+    DiagnoseOptions o = nl.options();
     o.profile_candidates = 1;
     auto find = [](const std::vector<CandidateScore>& c, const std::string& name) {
         return *std::find_if(c.begin(), c.end(), [&](const CandidateScore& s) { return s.effect == name; });
     };
     o.profile_neighbour_correlation = 1.0;
-    const Diagnosis off = diagnose(model, data, kStart, o);
+    const Diagnosis off = diagnose(nl.model, nl.data, kStart, o);
     o.profile_neighbour_correlation = 0.75;
-    const Diagnosis on = diagnose(model, data, kStart, o);
-    nonlinear_seating = false;
+    const Diagnosis on = diagnose(nl.model, nl.data, kStart, o);
     REQUIRE(!off.rounds.empty());
     REQUIRE(!on.rounds.empty());
     const CandidateScore seat_off = find(off.rounds[0].candidates, "seating");

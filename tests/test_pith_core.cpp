@@ -4,6 +4,7 @@
 #include "core/lab.h"
 #include "core/linear_static.h"
 #include "core/specimen.h"
+#include "specimen_fixtures.h"
 
 #include <catch2/catch.hpp>
 
@@ -23,44 +24,8 @@ SpecimenSpec small_specimen(double ratio) {
     return spec;
 }
 
-
-/// Particles whose top (bottom) is within tol of the highest (lowest) z, restricted to sections in [s0, s1].
-std::vector<std::uint32_t> extreme(const Simulation& sim, bool top, int s0, int s1) {
-    double zx = top ? -INFINITY : INFINITY;
-    for (std::size_t p = 0; p < sim.state.size(); ++p) zx = top ? std::max(zx, sim.state.x[p].z()) : std::min(zx, sim.state.x[p].z());
-    std::vector<std::uint32_t> out;
-    for (std::size_t p = 0; p < sim.state.size(); ++p)
-        if (std::abs(sim.state.x[p].z() - zx) < 1e-9 && sim.state.group[p] >= s0 && sim.state.group[p] <= s1)
-            out.push_back(static_cast<std::uint32_t>(p));
-    return out;
-}
-
-/// Initial stiffness [N/m] of the network: unit downward load split over the `loaded` particles, the
-/// `supported` ones fixed in z; u_x, u_y at two supported particles remove the in-plane rigid motions.
-double stiffness(const Simulation& sim, const std::vector<std::uint32_t>& loaded, const std::vector<std::uint32_t>& supported) {
-    const double c = linear_static_compliance(sim, loaded, -Vec3::UnitZ(), supported,
-                                              planar_rigid_constraints(supported.front(), supported.back()));
-    return 1.0 / c;
-}
-
-struct Stiffness {
-    double bending = 0, compression = 0;
-};
-Stiffness network_stiffness(double ratio) {
-    const SpecimenSpec spec = small_specimen(ratio);
-    Simulation sim;
-    MaterialSpec mat;
-    const SpecimenInfo info = build_specimen(spec, mat.bond, mat.strength, 1, sim);
-    const int last = static_cast<int>(info.sections) - 1, mid = last / 2;
-    Stiffness k;
-    // three-point bending: load the top of the middle section, support the bottom of the end sections
-    std::vector<std::uint32_t> sup = extreme(sim, false, 0, 0), right = extreme(sim, false, last, last);
-    sup.insert(sup.end(), right.begin(), right.end());
-    k.bending = stiffness(sim, extreme(sim, true, mid, mid), sup);
-    // sideward compression: the top line against the bottom line, over the whole length
-    k.compression = stiffness(sim, extreme(sim, true, 0, last), extreme(sim, false, 0, last));
-    return k;
-}
+testing::Stiffness network_stiffness(double ratio) { return testing::network_stiffness(small_specimen(ratio)); }
+using testing::Stiffness;
 
 }  // namespace
 

@@ -13,6 +13,7 @@
 #include "core/lab.h"
 #include "core/linear_static.h"
 #include "core/specimen.h"
+#include "specimen_fixtures.h"
 
 #include <catch2/catch.hpp>
 
@@ -37,37 +38,10 @@ bool in_section(const Simulation& sim, std::size_t b) {
     return sim.state.group[sim.bonds.pi[b]] == sim.state.group[sim.bonds.pj[b]];
 }
 
-/// Particles whose top (bottom) is within 1e-9 m of the highest (lowest) z, in sections [s0, s1].
-std::vector<std::uint32_t> extreme(const Simulation& sim, bool top, int s0, int s1) {
-    double zx = top ? -INFINITY : INFINITY;
-    for (std::size_t p = 0; p < sim.state.size(); ++p) zx = top ? std::max(zx, sim.state.x[p].z()) : std::min(zx, sim.state.x[p].z());
-    std::vector<std::uint32_t> out;
-    for (std::size_t p = 0; p < sim.state.size(); ++p)
-        if (std::abs(sim.state.x[p].z() - zx) < 1e-9 && sim.state.group[p] >= s0 && sim.state.group[p] <= s1)
-            out.push_back(static_cast<std::uint32_t>(p));
-    return out;
+testing::Stiffness network_stiffness(double modulus_ratio) {
+    return testing::network_stiffness(small_specimen(modulus_ratio, 1.0));
 }
-
-double stiffness(const Simulation& sim, const std::vector<std::uint32_t>& loaded, const std::vector<std::uint32_t>& supported) {
-    return 1.0 / linear_static_compliance(sim, loaded, -Vec3::UnitZ(), supported,
-                                          planar_rigid_constraints(supported.front(), supported.back()));
-}
-
-struct Stiffness {
-    double bending = 0, compression = 0;
-};
-Stiffness network_stiffness(double modulus_ratio) {
-    Simulation sim;
-    MaterialSpec mat;
-    const SpecimenInfo info = build_specimen(small_specimen(modulus_ratio, 1.0), mat.bond, mat.strength, 1, sim);
-    const int last = static_cast<int>(info.sections) - 1, mid = last / 2;
-    Stiffness k;
-    std::vector<std::uint32_t> sup = extreme(sim, false, 0, 0), right = extreme(sim, false, last, last);
-    sup.insert(sup.end(), right.begin(), right.end());
-    k.bending = stiffness(sim, extreme(sim, true, mid, mid), sup);
-    k.compression = stiffness(sim, extreme(sim, true, 0, last), extreme(sim, false, 0, last));
-    return k;
-}
+using testing::Stiffness;
 
 }  // namespace
 
