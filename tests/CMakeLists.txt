@@ -45,12 +45,16 @@ set(STALK_LAB_TIMEOUT ${STALK_TEST_TIMEOUT})
 if(STALK_SANITIZE)
   set(STALK_LAB_TIMEOUT 14400)
 endif()
+# COST: a clean clone has no timing data from an earlier run, and CTest would start the halves last,
+# after the short tests, leaving a core idle at the end; the largest cost first keeps both cores busy.
 set_tests_properties(test_diagnose_lab_a test_diagnose_lab_b PROPERTIES
-  ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_LAB_TIMEOUT})
+  ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_LAB_TIMEOUT} COST 400)
 
 # Command-line tests (shell scripts driving the stalk program)
 add_test(NAME cli_calibrate COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_calibrate.sh $<TARGET_FILE:stalk> ${PROJECT_SOURCE_DIR})
-set_tests_properties(cli_calibrate PROPERTIES ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT})
+set_tests_properties(cli_calibrate PROPERTIES ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT} COST 30)
+# the next longest (about 66 s and 35 s) before the short ones, so the short ones fill the end
+set_tests_properties(test_calibration PROPERTIES COST 60)
 
 # The MPI ensemble test drives a small executable under mpirun.
 if(TARGET test_mpi_ensemble AND TARGET stalk_mpi_ensemble_check)

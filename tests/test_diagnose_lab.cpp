@@ -54,7 +54,10 @@ struct LabRun {
     std::string log;
 };
 
-LabRun run(const MeasuredSet& meas, int refit_iterations = 4) {
+/// max_effects 1 for a case that asks only for its one hidden effect: the second round (screening, profile,
+/// two refits of a spurious candidate) would double its cost; the compliance case keeps two rounds and
+/// asserts that the second claims nothing.
+LabRun run(const MeasuredSet& meas, int refit_iterations = 4, int max_effects = 2) {
     LabSetup lab = diag_lab();
     align_protocols(lab, meas);
     const OutputRows rows = output_rows(meas);
@@ -64,7 +67,7 @@ LabRun run(const MeasuredSet& meas, int refit_iterations = 4) {
     o.noise_members = 8;
     o.refit_iterations = refit_iterations;
     o.mc_draws = 4000;
-    o.max_effects = 2;
+    o.max_effects = max_effects;
     LabRun r;
     r.d = diagnose(model, rows, {std::log(66e6), std::log(35e6), std::log(22e6)}, o,
                    [&r](const std::string& line) { r.log += line + "\n"; });
@@ -99,6 +102,7 @@ TEST_CASE("hidden machine compliance is found, sized and removes at least half t
     CHECK(d.rounds[0].candidates.front().effect == "compliance");
     REQUIRE(!d.found.empty());
     CHECK(d.found.front() == "compliance");
+    CHECK(d.found.size() == 1);  // the second round (seating best, p_adj 0.03) is refused: its refit raises chi2
     const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
     INFO("compliance " << g << " +- " << se << " (truth " << truth << ")");
     check_size(g, se, truth);
@@ -110,7 +114,7 @@ TEST_CASE("a hidden seating offset is ranked first by its profile, found, sized 
     // against 9.5 in the example study); the profile runs both and ranks seating first. Six refit
     // iterations: with four the refit stopped at chi2 250 over 31 rows and the curves did not halve.
     const double truth = 6e-4;  // m
-    const auto [d, log] = run(data_with({{"seating", truth}}, 14), 6);
+    const auto [d, log] = run(data_with({{"seating", truth}}, 14), 6, 1);
     INFO(log);
     REQUIRE(!d.rounds.empty());
     CHECK(d.rounds[0].candidates.front().effect == "seating");
@@ -128,7 +132,7 @@ TEST_CASE("hidden bond softening is found, sized and halves the error", "[diagno
     // after the peak and in the cutting work, so its first-order signature at the old screening step
     // (0.5) was lost in the breakage noise (t 0.57 in the example study); at the step of 2 it is found
     const double truth = 10.0;
-    const auto [d, log] = run(data_with({{"softening", truth}}, 15), 6);
+    const auto [d, log] = run(data_with({{"softening", truth}}, 15), 6, 1);
     INFO(log);
     REQUIRE(!d.rounds.empty());
     CHECK(d.rounds[0].candidates.front().effect == "softening");
