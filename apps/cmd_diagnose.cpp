@@ -135,7 +135,8 @@ void print_summary(const Diagnosis& d) {
                     d.calibrated.geometric_error(), d.polished.geometric_error(), d.options.polish_tolerance);
     for (std::size_t k = 0; k < d.rounds.size(); ++k)
         if (!d.rounds[k].chosen_look_alikes.empty())
-            std::printf("round %zu: %s\n", k + 1, look_alike_note(d.rounds[k].chosen, d.rounds[k].chosen_look_alikes).c_str());
+            std::printf("round %d%s: %s\n", d.rounds[k].round, d.rounds[k].attempt > 1 ? (", attempt " + std::to_string(d.rounds[k].attempt)).c_str() : "",
+                        look_alike_note(d.rounds[k].chosen, d.rounds[k].chosen_look_alikes).c_str());
     if (!d.rounds.empty()) {  // what the last round could not have seen at any physical size
         std::string blind;
         for (const CandidateScore& c : d.rounds.back().candidates)

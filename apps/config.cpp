@@ -469,6 +469,7 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
         s.number("polish_tolerance", o.polish_tolerance);
         s.boolean("continue_on_structure", o.continue_on_structure);
         s.boolean("holdout", o.holdout);
+        s.integer("fallback_candidates", o.fallback_candidates);
         s.integer("profile_points", o.profile_points);
         s.integer("profile_candidates", o.profile_candidates);
         s.integer("profile_expand", o.profile_expand);

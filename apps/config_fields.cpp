@@ -81,6 +81,7 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"diagnosis.theta_step", "/diagnosis/theta_step"},
             {"diagnosis.polish_tolerance", "/diagnosis/polish_tolerance"},
             {"diagnosis.profile_points", "/diagnosis/profile_points"},
+            {"diagnosis.fallback_candidates", "/diagnosis/fallback_candidates"},
             {"diagnosis.profile_candidates", "/diagnosis/profile_candidates"},
             {"diagnosis.profile_expand", "/diagnosis/profile_expand"},
             {"diagnosis.profile_neighbour_correlation", "/diagnosis/profile_neighbour_correlation"},

@@ -278,7 +278,14 @@ int cmd_report(const ReportArgs& a) {
         md << "\n";
         int round = 0;
         for (const json& r : d.at("rounds")) {
-            md << "Round " << ++round << (r.at("chosen").get<std::string>().empty() ? ": nothing significant" : ": chose " + r.at("chosen").get<std::string>())
+            // an attempt after a refusal (diagnosis.fallback_candidates) shares its round's screening
+            const int attempt = r.value("attempt", 1);
+            round = attempt > 1 ? round : r.value("round", round + 1);
+            if (attempt > 1) {
+                md << "Round " << round << ", attempt " << attempt << " (the choice before was refused): chose "
+                   << r.at("chosen").get<std::string>() << ", the next significant candidate of the table above\n\n";
+            } else {
+            md << "Round " << round << (r.at("chosen").get<std::string>().empty() ? ": nothing significant" : ": chose " + r.at("chosen").get<std::string>())
                << (r.value("structure_driven", false) ? " (no score significant; the remainder was, p " + fmt_g(r.at("remainder_p").get<double>()) + ")" : std::string())
                << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed | detectable from | profile: best size, chi2 removed |\n|---|---|---|---|---|---|---|---|\n";
             for (const json& c : r.at("candidates")) {
@@ -296,6 +303,7 @@ int cmd_report(const ReportArgs& a) {
                 md << " |\n";
             }
             md << "\n";
+            }
             if (r.contains("look_alikes") && !r.at("look_alikes").empty()) {
                 std::vector<std::pair<std::string, double>> la;
                 for (const json& a : r.at("look_alikes")) la.emplace_back(a.at("effect").get<std::string>(), a.at("correlation").get<double>());

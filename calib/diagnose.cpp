@@ -41,6 +41,7 @@ void validate(const DiagnoseOptions& o) {
     if (!(o.polish_tolerance >= 1)) bad("polish_tolerance", "be >= 1", fmt(o.polish_tolerance));
     if (o.profile_points < 0 || o.profile_points > 9) bad("profile_points", "lie in [0, 9]", std::to_string(o.profile_points));
     if (o.profile_candidates < 1) bad("profile_candidates", "be >= 1", std::to_string(o.profile_candidates));
+    if (o.fallback_candidates < 0 || o.fallback_candidates > 8) bad("fallback_candidates", "lie in [0, 8]", std::to_string(o.fallback_candidates));
     if (o.profile_expand < 0 || o.profile_expand > 10) bad("profile_expand", "lie in [0, 10]", std::to_string(o.profile_expand));
     if (!(o.profile_neighbour_correlation >= 0 && o.profile_neighbour_correlation <= 1))
         bad("profile_neighbour_correlation", "lie in [0, 1]", fmt(o.profile_neighbour_correlation));
@@ -588,6 +589,7 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
     std::vector<EffectInfo> remaining = pool;
     for (int round = 0; round < opt.max_effects && !remaining.empty(); ++round) {
         DiagnosisRound R;
+        R.round = round + 1;
         R.before = current;
         const ModelPoint base = point_of(current);
         std::vector<ModelPoint> pts{base};
@@ -654,67 +656,88 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
                     "): the first effect's misfit may hide another; trying " + R.candidates.front().effect);
         }
         if (opt.profile_points > 0) profile(ctx, R.candidates, base, Jall, m0, R.structure_driven);
-        const CandidateScore& top = R.candidates.front();
-        if (R.structure_driven && !(top.profiled && top.profile_gain > 0)) {
-            ctx.say("  " + top.effect + " removes none of the remainder at the sizes profiled: stopping");
+        if (R.structure_driven && !(R.candidates.front().profiled && R.candidates.front().profile_gain > 0)) {
+            ctx.say("  " + R.candidates.front().effect + " removes none of the remainder at the sizes profiled: stopping");
             R.structure_driven = false;
             d.rounds.push_back(std::move(R));
             break;
         }
-        R.chosen = top.effect;
-        R.chosen_look_alikes = look_alikes(R.candidates, top.effect);
-        if (!R.chosen_look_alikes.empty()) ctx.say("  note: " + look_alike_note(top.effect, R.chosen_look_alikes));
-        const EffectInfo& info = effect_info(top.effect);
-        double g0 = top.profiled ? top.profile_gamma : std::clamp(top.gamma_linear, info.lower, info.upper);
-        if (info.one_sided() && g0 < 0.5 * info.step) g0 = 0.5 * info.step;
-        ModelPoint start = base;
-        start.effects.emplace_back(top.effect, g0);
-        ctx.say("  refitting with " + top.effect + " from gamma " + fmt(g0) + " " + info.unit);
-        R.after = ctx.refit(start);
-        if (!base.effects.empty()) {
-            // The effects found before were fitted while this one was missing and may have taken its part
-            // (example study, compliance 5e-6 m/N + seating 6e-4 m hidden: seating alone refitted to 1.35e-3,
-            // and a refit from there with compliance added stayed in that valley: chi2 701 -> 670). A second
-            // start splits the misfit the other way, the earlier effects at half their sizes and this one at
-            // twice its start size; the lower chi2 wins (there: 33.8, seating 6.66e-4, compliance 5.09e-6).
-            ModelPoint split = base;
-            for (auto& e : split.effects) e.second *= 0.5;
-            split.effects.emplace_back(top.effect, std::clamp(2.0 * g0, info.lower, info.upper));
-            ctx.say("  refitting again from the split start (earlier effects x 0.5, " + top.effect + " x 2)");
-            try {
-                FitState alt = ctx.refit(split);
-                ctx.say("    chi2 " + fmt(alt.chi2) + " from the split start, " + fmt(R.after.chi2) + " from the first");
-                if (alt.chi2 < R.after.chi2) {
-                    R.after = std::move(alt);
-                    R.split_start = true;
-                }
-            } catch (const std::runtime_error& e) {
-                ctx.say(std::string("    the split start failed (the first start stands): ") + e.what());
+        // The candidates the round tries, in order: its choice, then after each refusal the next significant
+        // one (DiagnoseOptions::fallback_candidates), skipping those the profile found to remove nothing.
+        std::vector<std::size_t> order{0};
+        if (!R.structure_driven)
+            for (std::size_t k = 1; k < R.candidates.size() && static_cast<int>(order.size()) <= opt.fallback_candidates; ++k) {
+                const CandidateScore& c = R.candidates[k];
+                if (c.p_adjusted < opt.alpha && !(c.profiled && !(c.profile_gain > 0))) order.push_back(k);
             }
+        const DiagnosisRound screening = R;  // what the attempts of the round share
+        bool confirmed = false;
+        for (std::size_t a = 0; a < order.size() && !confirmed; ++a) {
+            if (a > 0) {
+                R = screening;
+                R.attempt = static_cast<int>(a) + 1;
+                R.before = current;
+                ctx.say("  " + d.rounds.back().chosen + " refused; trying the next significant candidate, " +
+                        R.candidates[order[a]].effect + " (rank " + std::to_string(R.candidates[order[a]].rank) + ")");
+            }
+            const CandidateScore& top = R.candidates[order[a]];
+            const ModelPoint from = point_of(current);  // the base, or the refitted point a refused attempt left
+            R.chosen = top.effect;
+            R.chosen_look_alikes = look_alikes(R.candidates, top.effect);
+            if (!R.chosen_look_alikes.empty()) ctx.say("  note: " + look_alike_note(top.effect, R.chosen_look_alikes));
+            const EffectInfo& info = effect_info(top.effect);
+            double g0 = top.profiled ? top.profile_gamma : std::clamp(top.gamma_linear, info.lower, info.upper);
+            if (info.one_sided() && g0 < 0.5 * info.step) g0 = 0.5 * info.step;
+            ModelPoint start = from;
+            start.effects.emplace_back(top.effect, g0);
+            ctx.say("  refitting with " + top.effect + " from gamma " + fmt(g0) + " " + info.unit);
+            R.after = ctx.refit(start);
+            if (!from.effects.empty()) {
+                // The effects found before were fitted while this one was missing and may have taken its part
+                // (example study, compliance 5e-6 m/N + seating 6e-4 m hidden: seating alone refitted to 1.35e-3,
+                // and a refit from there with compliance added stayed in that valley: chi2 701 -> 670). A second
+                // start splits the misfit the other way, the earlier effects at half their sizes and this one at
+                // twice its start size; the lower chi2 wins (there: 33.8, seating 6.66e-4, compliance 5.09e-6).
+                ModelPoint split = from;
+                for (auto& e : split.effects) e.second *= 0.5;
+                split.effects.emplace_back(top.effect, std::clamp(2.0 * g0, info.lower, info.upper));
+                ctx.say("  refitting again from the split start (earlier effects x 0.5, " + top.effect + " x 2)");
+                try {
+                    FitState alt = ctx.refit(split);
+                    ctx.say("    chi2 " + fmt(alt.chi2) + " from the split start, " + fmt(R.after.chi2) + " from the first");
+                    if (alt.chi2 < R.after.chi2) {
+                        R.after = std::move(alt);
+                        R.split_start = true;
+                    }
+                } catch (const std::runtime_error& e) {
+                    ctx.say(std::string("    the split start failed (the first start stands): ") + e.what());
+                }
+            }
+            judge_round(ctx, R, top.effect, !from.effects.empty(), d.holdout_seeds);
+            const FitState& ref = R.reference();
+            ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
+                    info.unit + ", chi2 " + fmt(ref.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
+                    ", error (geometric mean over " + info.acts_on + ") " + fmt(ref.geometric_error(info.acts_on)) +
+                    " -> " + fmt(R.after.geometric_error(info.acts_on)) +
+                    (R.confirmed              ? " (confirmed)"
+                     : !R.error_improved      ? " (not confirmed: the error rises)"
+                     : !(R.delta_bic < 0)     ? " (not confirmed: BIC)"
+                     : !R.holdout_passed      ? " (not confirmed: not on the held-out seeds)"
+                                              : " (not confirmed: the size is not resolved)"));
+            confirmed = R.confirmed;
+            if (!confirmed && &ref == &R.base_refitted) {
+                current = R.base_refitted;
+                ctx.say("  the base model becomes the refitted point without " + top.effect + " (chi2 " + fmt(current.chi2) + ")");
+            }
+            if (confirmed) {
+                current = R.after;
+                d.found.push_back(top.effect);
+                const std::string name = top.effect;
+                remaining.erase(std::remove_if(remaining.begin(), remaining.end(), [&](const EffectInfo& e) { return e.name == name; }),
+                                remaining.end());
+            }
+            d.rounds.push_back(std::move(R));
         }
-        judge_round(ctx, R, top.effect, !base.effects.empty(), d.holdout_seeds);
-        const FitState& ref = R.reference();
-        ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
-                info.unit + ", chi2 " + fmt(ref.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
-                ", error (geometric mean over " + info.acts_on + ") " + fmt(ref.geometric_error(info.acts_on)) +
-                " -> " + fmt(R.after.geometric_error(info.acts_on)) +
-                (R.confirmed              ? " (confirmed)"
-                 : !R.error_improved      ? " (not confirmed: the error rises)"
-                 : !(R.delta_bic < 0)     ? " (not confirmed: BIC)"
-                 : !R.holdout_passed      ? " (not confirmed: not on the held-out seeds)"
-                                          : " (not confirmed: the size is not resolved)"));
-        const bool confirmed = R.confirmed;
-        if (!confirmed && &ref == &R.base_refitted) {
-            current = R.base_refitted;
-            ctx.say("  the base model becomes the refitted point without " + top.effect + " (chi2 " + fmt(current.chi2) + ")");
-        }
-        if (confirmed) {
-            current = R.after;
-            d.found.push_back(top.effect);
-            remaining.erase(std::remove_if(remaining.begin(), remaining.end(), [&](const EffectInfo& e) { return e.name == top.effect; }),
-                            remaining.end());
-        }
-        d.rounds.push_back(std::move(R));
         if (!confirmed) break;
     }
     d.final = current;

@@ -140,6 +140,13 @@ struct DiagnoseOptions {
     /// effect that only reshuffles their breakage (its screening run flagged "not resolved"); on other
     /// seeds that gain is gone. Costs two model points per confirmed round.
     bool holdout = true;
+    /// Significant candidates tried after the round's choice is refused, in rank order (each one refit;
+    /// 0 = a refused choice ends the diagnosis). A candidate the profile ran and found to remove nothing
+    /// is not tried; a structure-driven round tries its top candidate only. Session 13: the ring at its
+    /// bound outbid compliance, was refused, and the hidden seating behind it was never refitted.
+    /// Default 0: on the bundled data 1 confirms seating after the refused compliance and goes on to a
+    /// second round, past the 30-minute budget (README, session 14).
+    int fallback_candidates = 0;
     int mc_draws = 20000;                       ///< draws of the family-wise adjustment
     std::uint64_t mc_seed = 1;                  ///< its generator seed (round r uses derive_seed(mc_seed, r))
 };
@@ -248,8 +255,10 @@ struct DiagnosisRound;
 void confirm(DiagnosisRound& r, double alpha = 0.05);
 
 struct DiagnosisRound {
+    int round = 1;    ///< the screening round (1-based); attempts after a refusal share it
+    int attempt = 1;  ///< 1: the round's choice; 2, ...: the next significant candidates after refusals (DiagnoseOptions::fallback_candidates)
     FitState before;
-    std::vector<CandidateScore> candidates;  ///< in rank order
+    std::vector<CandidateScore> candidates;  ///< in rank order (an attempt after the first repeats its round's)
     std::string chosen;                      ///< "" = nothing significant
     /// Candidates the data cannot tell apart from the chosen one (look_alikes): the round found an effect
     /// of this group, and which member it is rests on the model's form, not on these data.

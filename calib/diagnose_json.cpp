@@ -18,6 +18,7 @@ nlohmann::json to_json(const DiagnoseOptions& o) {
             {"polish_tolerance", o.polish_tolerance},
             {"continue_on_structure", o.continue_on_structure},
             {"holdout", o.holdout},
+            {"fallback_candidates", o.fallback_candidates},
             {"profile_points", o.profile_points},
             {"profile_candidates", o.profile_candidates},
             {"profile_expand", o.profile_expand},
@@ -88,7 +89,8 @@ nlohmann::json to_json(const Diagnosis& d) {
                 cands[i]["profile_correlation"] = pc;
             }
         }
-        nlohmann::json jr = {{"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen},
+        nlohmann::json jr = {{"round", r.round}, {"attempt", r.attempt},
+                             {"before", state_json(r.before, names)}, {"candidates", cands}, {"chosen", r.chosen},
                              {"remainder_p", r.remainder_p}, {"structure_driven", r.structure_driven}};
         if (!r.chosen.empty()) {
             nlohmann::json la = nlohmann::json::array();

@@ -54,6 +54,9 @@ double signature(const std::string& name, int k) {
 /// is large enough that the score alone ranks compliance first, which the test asserts).
 bool nonlinear_seating = false;
 constexpr double kSeatQuad = 16.0;
+/// With saturating_compliance, compliance does what its signature says up to one screening step and nearly
+/// nothing beyond (1 % of the slope): its score at gamma = 0 promises what its refit cannot deliver.
+bool saturating_compliance = false;
 
 double output(const std::vector<double>& theta, const std::vector<std::pair<std::string, double>>& effects,
               std::uint64_t seed, int k) {
@@ -68,7 +71,8 @@ double output(const std::vector<double>& theta, const std::vector<std::pair<std:
              0.1 * unit_normal(derive_seed(seed, 10 + k));
     }
     for (const auto& [name, g] : effects) {
-        const double u = g / effect_info(name).step;
+        double u = g / effect_info(name).step;
+        if (saturating_compliance && name == "compliance") u = std::min(u, 1.0) + 0.01 * std::max(0.0, u - 1.0);
         y += u * signature(name, k);
         if (nonlinear_seating && name == "seating") y += kSeatQuad * u * u * signature("compliance", k);
     }
@@ -456,6 +460,45 @@ TEST_CASE("a near look-alike the profile waves leave out is profiled when its si
     CHECK(seat_on.profile_gain > find(on.rounds[0].candidates, "compliance").profile_gain);
     REQUIRE(on.found.size() == 1);
     CHECK(on.found[0] == "seating");
+}
+
+TEST_CASE("a refused choice does not end the round: the next significant candidate is tried", "[diagnose]") {
+    // The nonlinear-seating case ranked by the score alone (profile_points 0): compliance comes first (see
+    // above), but here it saturates beyond one screening step, so its refit removes almost nothing of the
+    // seating curve: refused (BIC). Without fallbacks the diagnosis ends there with nothing found; with one,
+    // the round's next significant candidate, the hidden seating, is refitted and confirmed.
+    const NonlinearSeatingCase nl;
+    struct Saturating {
+        Saturating() { saturating_compliance = true; }
+        ~Saturating() { saturating_compliance = false; }
+        Saturating(const Saturating&) = delete;
+        Saturating& operator=(const Saturating&) = delete;
+    } saturating;
+    DiagnoseOptions o = nl.options();
+    o.profile_points = 0;
+    o.fallback_candidates = 0;
+    const Diagnosis none = diagnose(nl.model, nl.data, kStart, o);
+    REQUIRE(none.rounds.size() == 1);
+    CHECK(none.rounds[0].chosen == "compliance");
+    INFO("compliance refit: dBIC " << none.rounds[0].delta_bic << ", error improved " << none.rounds[0].error_improved);
+    CHECK_FALSE(none.rounds[0].delta_bic < 0);  // refused by BIC: the saturated effect explains next to nothing
+    CHECK_FALSE(none.rounds[0].confirmed);
+    CHECK(none.found.empty());
+    o.fallback_candidates = 1;
+    const Diagnosis d = diagnose(nl.model, nl.data, kStart, o);
+    REQUIRE(d.rounds.size() == 2);
+    CHECK(d.rounds[0].chosen == "compliance");
+    CHECK_FALSE(d.rounds[0].confirmed);
+    CHECK(d.rounds[1].round == 1);
+    CHECK(d.rounds[1].attempt == 2);
+    CHECK(d.rounds[1].chosen == "seating");
+    CHECK(d.rounds[1].candidates.size() == d.rounds[0].candidates.size());  // the same screening
+    REQUIRE(d.found.size() == 1);
+    CHECK(d.found[0] == "seating");
+    INFO("seating " << d.final.gamma[0] << " +- " << d.final.gamma_se[0] << " (truth " << nl.size << ")");
+    CHECK(d.final.gamma_se[0] < 0.1 * nl.size);  // as in the cases above
+    CHECK(std::abs(d.final.gamma[0] - nl.size) < 4 * d.final.gamma_se[0] + 0.05 * nl.size);
+    CHECK(d.final.errors[0].error <= 0.5 * d.initial.errors[0].error);
 }
 
 TEST_CASE("two hidden effects are both found", "[diagnose]") {
