@@ -285,24 +285,24 @@ int cmd_report(const ReportArgs& a) {
                 md << "Round " << round << ", attempt " << attempt << " (the choice before was refused): chose "
                    << r.at("chosen").get<std::string>() << ", the next significant candidate of the table above\n\n";
             } else {
-            md << "Round " << round << (r.at("chosen").get<std::string>().empty() ? ": nothing significant" : ": chose " + r.at("chosen").get<std::string>())
-               << (r.value("structure_driven", false) ? " (no score significant; the remainder was, p " + fmt_g(r.at("remainder_p").get<double>()) + ")" : std::string())
-               << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed | detectable from | profile: best size, chi2 removed |\n|---|---|---|---|---|---|---|---|\n";
-            for (const json& c : r.at("candidates")) {
-                md << "| " << c.at("rank").get<int>() << " | " << c.at("effect").get<std::string>() << " | " << c.at("score_t").get<double>()
-                   << " | " << c.at("p").get<double>() << " | " << c.at("p_adjusted").get<double>() << " | " << c.at("unabsorbed").get<double>() << " | ";
-                if (c.contains("detection_limit") && c.at("detection_limit").is_number())
-                    md << c.at("detection_limit").get<double>() << " " << c.at("unit").get<std::string>()
-                       << (c.value("detectable_in_bounds", true) ? "" : " (beyond its bounds)")
-                       << (c.value("sensitivity_resolved", true) ? "" : " (sensitivity unresolved)");
-                else
-                    md << "-";
-                md << " | ";
-                if (c.contains("profile_gamma") && c.at("profile_gain").is_number())
-                    md << c.at("profile_gamma").get<double>() << " " << c.at("unit").get<std::string>() << ", " << c.at("profile_gain").get<double>();
-                md << " |\n";
-            }
-            md << "\n";
+                md << "Round " << round << (r.at("chosen").get<std::string>().empty() ? ": nothing significant" : ": chose " + r.at("chosen").get<std::string>())
+                   << (r.value("structure_driven", false) ? " (no score significant; the remainder was, p " + fmt_g(r.at("remainder_p").get<double>()) + ")" : std::string())
+                   << "\n\n| rank | effect | score t | p | p family-wise | unabsorbed | detectable from | profile: best size, chi2 removed |\n|---|---|---|---|---|---|---|---|\n";
+                for (const json& c : r.at("candidates")) {
+                    md << "| " << c.at("rank").get<int>() << " | " << c.at("effect").get<std::string>() << " | " << c.at("score_t").get<double>()
+                       << " | " << c.at("p").get<double>() << " | " << c.at("p_adjusted").get<double>() << " | " << c.at("unabsorbed").get<double>() << " | ";
+                    if (c.contains("detection_limit") && c.at("detection_limit").is_number())
+                        md << c.at("detection_limit").get<double>() << " " << c.at("unit").get<std::string>()
+                           << (c.value("detectable_in_bounds", true) ? "" : " (beyond its bounds)")
+                           << (c.value("sensitivity_resolved", true) ? "" : " (sensitivity unresolved)");
+                    else
+                        md << "-";
+                    md << " | ";
+                    if (c.contains("profile_gamma") && c.at("profile_gain").is_number())
+                        md << c.at("profile_gamma").get<double>() << " " << c.at("unit").get<std::string>() << ", " << c.at("profile_gain").get<double>();
+                    md << " |\n";
+                }
+                md << "\n";
             }
             if (r.contains("look_alikes") && !r.at("look_alikes").empty()) {
                 std::vector<std::pair<std::string, double>> la;
