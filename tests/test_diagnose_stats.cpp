@@ -136,15 +136,19 @@ DiagnoseOptions fast_options() {
 
 const std::vector<double> kStart{std::log(90.0), std::log(66.0), std::log(18.0)};
 
+/// Sets a model flag for its lifetime (off again however the test ends, a failed REQUIRE included).
+struct FlagOn {
+    bool& flag;
+    explicit FlagOn(bool& f) : flag(f) { flag = true; }
+    ~FlagOn() { flag = false; }
+    FlagOn(const FlagOn&) = delete;
+    FlagOn& operator=(const FlagOn&) = delete;
+};
+
 /// The nonlinear-seating case: seating hidden at 4 screening steps, with nonlinear_seating on for the
 /// lifetime of the object (the model reads it while diagnose() runs; off again however the test ends).
 struct NonlinearSeatingCase {
-    struct Flag {
-        Flag() { nonlinear_seating = true; }
-        ~Flag() { nonlinear_seating = false; }
-        Flag(const Flag&) = delete;
-        Flag& operator=(const Flag&) = delete;
-    } flag;  // first member: on before the data are made
+    const FlagOn flag{nonlinear_seating};  // first member: on before the data are made
     const DiagnosisModel model = synthetic_model();
     const double size = 4 * effect_info("seating").step;
     const OutputRows data = synthetic_data({{"seating", size}}, 5);
@@ -468,12 +472,7 @@ TEST_CASE("a refused choice does not end the round: the next significant candida
     // seating curve: refused (BIC). Without fallbacks the diagnosis ends there with nothing found; with one,
     // the round's next significant candidate, the hidden seating, is refitted and confirmed.
     const NonlinearSeatingCase nl;
-    struct Saturating {
-        Saturating() { saturating_compliance = true; }
-        ~Saturating() { saturating_compliance = false; }
-        Saturating(const Saturating&) = delete;
-        Saturating& operator=(const Saturating&) = delete;
-    } saturating;
+    const FlagOn saturating{saturating_compliance};
     DiagnoseOptions o = nl.options();
     o.profile_points = 0;
     o.fallback_candidates = 0;
