@@ -28,6 +28,12 @@ namespace stalk::app {
 
 std::atomic<bool> g_stop_requested{false};
 
+LabSetup program_lab(const StudyConfig& cfg) {
+    LabSetup lab = lab_setup(cfg);
+    lab.run.cancel = &g_stop_requested;
+    return lab;
+}
+
 namespace {
 
 constexpr const char* kSchemaVersion = "stalk-calibration-results/1";
@@ -147,7 +153,7 @@ void write_best_fit(const fs::path& dir, const LabSetup& lab, const MeasuredSet&
 CalibrationResult calibrate_into(const fs::path& dir, const StudyConfig& cfg, const MeasuredSet& meas, double cov,
                                  const CalibrateArgs& a) {
     fs::create_directories(dir);
-    LabSetup lab = lab_setup(cfg);
+    LabSetup lab = program_lab(cfg);
     CalibrationOptions o = cfg.calibration;
     o.cov = cov;
     o.stop = &g_stop_requested;
@@ -246,7 +252,7 @@ int cmd_study(const CalibrateArgs& a) {
 int cmd_convergence(const CalibrateArgs& a) {
     if (a.threads > 0) omp_set_num_threads(a.threads);
     const StudyConfig cfg = load_config(a.config);
-    const LabSetup lab = lab_setup(cfg);
+    const LabSetup lab = program_lab(cfg);
     MaterialSpec mat = cfg.material;
     if (a.cov) mat.strength.cov_compressive = mat.strength.cov_tensile = mat.strength.cov_shear = *a.cov;
     // default seeds: the calibration's; at CoV 0 every seed is the same specimen, so one is enough

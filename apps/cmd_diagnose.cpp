@@ -197,7 +197,7 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     if (!a.measurements.empty()) meas_path = a.measurements;
     const MeasuredSet meas = load_measured_set(meas_path);
     ResultsDir out(a.out);
-    LabSetup lab = lab_setup(cfg);
+    LabSetup lab = program_lab(cfg);
     if (a.from.empty()) {  // calibrate first
         CalibrationOptions o = cfg.calibration;
         o.cov = cov;
@@ -205,7 +205,7 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         if (!a.quiet) std::fprintf(stderr, "diagnose: calibrating at CoV %.2f first...\n", cov);
         EvaluationLog log(out.tmp() / "calibration_history.jsonl", false);
         const CalibrationResult r = calibrate(lab, meas, o, &log);
-        if (r.interrupted) throw std::runtime_error("interrupted during the calibration; nothing written");
+        if (r.interrupted) throw Cancelled{};  // nothing written: the folder is removed
         params = r.best.params;
         calibration = {{"parameters_Pa", params}, {"objective", r.best.objective}, {"evaluations", r.evaluations},
                        {"nlopt", r.nlopt_message}, {"history", "calibration_history.jsonl"}};
@@ -272,7 +272,7 @@ int cmd_make_synthetic(const SyntheticArgs& a) {
     s.name = fs::path(a.out).filename().string();
     validate(s);
     if (!a.quiet) std::fprintf(stderr, "make-synthetic: %d specimens x 3 tests...\n", a.specimens);
-    const MeasuredSet m = make_synthetic_set(lab_setup(cfg), s);
+    const MeasuredSet m = make_synthetic_set(program_lab(cfg), s);
     if (fs::exists(a.out) && (!fs::is_directory(a.out) || (!fs::is_empty(a.out) && !fs::exists(fs::path(a.out) / "set.json"))))
         throw UsageError("--out " + a.out + ": exists and is not a measured set (no set.json); refusing to replace it");
     const fs::path rel = fs::absolute(a.truth_out).lexically_normal().lexically_relative(fs::absolute(a.out).lexically_normal());

@@ -31,7 +31,7 @@ int cmd_ensemble(const EnsembleArgs& a) {
     if (a.threads > 0) omp_set_num_threads(a.threads);
     const StudyConfig cfg = load_config(a.config);
     const MeasuredSet meas = load_measured_set(a.measurements.empty() ? fs::path(cfg.measurements) : fs::path(a.measurements));
-    LabSetup lab = lab_setup(cfg);
+    LabSetup lab = program_lab(cfg);
     align_protocols(lab, meas);
     // parameters: a calibration's best point, or the config's strengths
     std::vector<double> params{cfg.material.strength.mean_compressive, cfg.material.strength.mean_tensile,

@@ -1,6 +1,8 @@
 // Calibration commands of the stalk program (calibrate, study, convergence).
 #pragma once
 
+#include "apps/config.h"
+
 #include <atomic>
 #include <cstdint>
 #include <optional>
@@ -9,8 +11,12 @@
 
 namespace stalk::app {
 
-/// Set by SIGINT/SIGTERM: calibrations stop before their next evaluation (lock-free, signal-safe).
+/// Set by SIGINT/SIGTERM (lock-free, signal-safe): every laboratory test of the program polls it
+/// (RunOptions::cancel) and throws stalk::Cancelled; a calibration keeps its finished evaluations.
 extern std::atomic<bool> g_stop_requested;
+
+/// lab_setup(cfg) with its runs cancellable by g_stop_requested: what every command runs.
+LabSetup program_lab(const StudyConfig& cfg);
 
 struct CalibrateArgs {
     std::string config;        ///< "" = defaults

@@ -16,7 +16,8 @@
 //
 // Exit codes: 0 success, 1 unexpected failure (I/O, internal), 2 bad input (command line, config,
 // output folder), 3 the simulation blew up (stalk::SimulationBlowUp), 130 interrupted (SIGINT or
-// SIGTERM: the run stops at its next progress report and the unfinished results folder is removed).
+// SIGTERM: every running test stops at its next poll, within about 1 % of its run, and the unfinished
+// results folder is removed; a calibration keeps its finished evaluations for --resume).
 #include "apps/commands.h"
 #include "apps/config.h"
 #include "apps/report.h"
@@ -46,17 +47,9 @@ namespace {
 
 constexpr int kExitOk = 0, kExitFailure = 1, kExitBadInput = 2, kExitBlowUp = 3, kExitInterrupted = 130;
 
-volatile std::sig_atomic_t g_interrupted = 0;
-extern "C" void on_signal(int) {
-    g_interrupted = 1;
-    stalk::app::g_stop_requested = true;
-}
-
-/// Thrown from the progress callback after SIGINT/SIGTERM; unwinds the run (the results folder is
-/// removed by its destructor).
-struct Interrupted : std::runtime_error {
-    Interrupted() : std::runtime_error("interrupted") {}
-};
+/// SIGINT/SIGTERM: sets the flag every laboratory test polls (RunOptions::cancel); the run unwinds
+/// with stalk::Cancelled and the unfinished results folder is removed by its destructor.
+extern "C" void on_signal(int) { stalk::app::g_stop_requested = true; }
 
 /// Options every command shares.
 struct Common {
@@ -145,10 +138,8 @@ TestRun run_test(const std::string& test, const StudyConfig& cfg, const Common& 
     opt.vtk_frames = vtk_frames;
     if (vtk_frames > 0) opt.vtk_dir = dir.tmp() / "vtk";
     Progress progress(!c.quiet, test);
-    opt.progress = [&](double f, const std::string& status) {
-        if (g_interrupted) throw Interrupted();
-        progress(f, status);
-    };
+    opt.cancel = &app::g_stop_requested;
+    opt.progress = [&](double f, const std::string& status) { progress(f, status); };
     TestRun run;
     try {
         if (test == "bending")
@@ -389,8 +380,8 @@ int main(int argc, char** argv) {
             if (*conv_cov_opt) conv_a.cov = conv_cov;
             return app::cmd_convergence(conv_a);
         }
-    } catch (const Interrupted&) {
-        std::cerr << "interrupted: no results written\n";
+    } catch (const Cancelled&) {
+        std::cerr << "\ninterrupted: the unfinished results were not kept\n";
         return kExitInterrupted;
     } catch (const InputError& e) {
         std::cerr << "error: " << e.what() << '\n';

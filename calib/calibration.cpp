@@ -128,6 +128,7 @@ ModelRuns run_model(const LabSetup& lab, const MaterialSpec& mat, const std::vec
         if (on[test])
             for (int s = 0; s < ns; ++s) tasks.emplace_back(test, s);
     std::vector<std::string> failures(tasks.size());
+    std::vector<std::exception_ptr> errors(tasks.size());  // anything else (Cancelled, bad input): rethrown below
     RunOptions opt = lab.run;
     opt.progress = nullptr;
     opt.vtk_dir.clear();
@@ -143,8 +144,11 @@ ModelRuns run_model(const LabSetup& lab, const MaterialSpec& mat, const std::vec
         } catch (const SimulationBlowUp& e) {
             failures[k] = std::string(test == 0 ? "bending" : test == 1 ? "compression" : "cutting") + " seed " +
                           std::to_string(seeds[s]) + ": " + e.what();
+        } catch (...) {
+            errors[k] = std::current_exception();
         }
     }
+    rethrow_task_errors(errors);
     for (const std::string& f : failures)
         if (!f.empty()) out.failure += (out.failure.empty() ? "" : "; ") + f;
     return out;
@@ -393,7 +397,11 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
             [](const std::vector<double>& th, std::vector<double>&, void* data) {
                 auto* c = static_cast<Ctx*>(data);
                 if (c->stop && c->stop->load()) throw nlopt::forced_stop();
-                return (*c->f)(th);
+                try {
+                    return (*c->f)(th);
+                } catch (const Cancelled&) {  // cancelled inside the evaluation: it is not logged
+                    throw nlopt::forced_stop();
+                }
             },
             &ctx);
         double fx = 0;

@@ -92,7 +92,8 @@ struct ModelPoint {
 };
 
 /// The model as the diagnosis sees it: per-seed outputs (rows x seeds) for a batch of points.
-/// run() throws std::runtime_error if a simulation fails (the message says which and why).
+/// run() throws std::runtime_error if a simulation fails (the message says which and why), and
+/// stalk::Cancelled when the lab's RunOptions::cancel is set.
 struct DiagnosisModel {
     std::vector<std::string> theta_names;
     std::vector<double> theta_lower, theta_upper;  ///< bounds of theta (log)

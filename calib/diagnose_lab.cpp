@@ -90,6 +90,7 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
             }
         std::vector<Eigen::MatrixXd> out(np, Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(nrows), static_cast<Eigen::Index>(ns)));
         std::vector<std::string> failures(tasks.size());
+        std::vector<std::exception_ptr> errors(tasks.size());  // what is not a failed simulation (Cancelled)
 #pragma omp parallel for schedule(dynamic, 1)
         for (std::ptrdiff_t k = 0; k < static_cast<std::ptrdiff_t>(tasks.size()); ++k) {
             const Task t = tasks[k];
@@ -107,8 +108,11 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
             } catch (const std::exception& e) {
                 failures[k] = std::string(t.test == 0 ? "bending" : t.test == 1 ? "compression" : "cutting") + " seed " +
                               std::to_string(seeds[t.s]) + ": " + e.what();
+            } catch (...) {
+                errors[k] = std::current_exception();
             }
         }
+        rethrow_task_errors(errors);
         std::string failure;
         for (const std::string& f : failures)
             if (!f.empty()) failure += (failure.empty() ? "" : "; ") + f;

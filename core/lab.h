@@ -16,6 +16,7 @@
 #pragma once
 
 #include "core/bond_strength.h"
+#include "core/cancel.h"
 #include "core/simulation.h"
 #include "core/specimen.h"
 
@@ -115,6 +116,10 @@ struct RunOptions {
     std::filesystem::path vtk_dir;      ///< write a VTK series here when not empty
     std::size_t vtk_frames = 50;        ///< number of VTK frames over the run
     std::function<void(double fraction, const std::string& status)> progress;  ///< optional
+    /// Cancellation flag (optional, not owned): polled about a hundred times per test, where progress
+    /// is reported; when set the test throws stalk::Cancelled (core/cancel.h). The program points it
+    /// at its SIGINT/SIGTERM flag.
+    const std::atomic<bool>* cancel = nullptr;
     RunOptions();
 };
 

@@ -87,7 +87,10 @@ TestRun run_cutting(const SpecimenSpec& spec, const MaterialSpec& mat, const Cut
         const double edge_y = k.origin.y();
         if (touched && free_steps > 200 && edge_y > 0.5 * D) return false;
         if (k.omega <= 0) return false;  // the pendulum stopped in the specimen
-        if (opt.progress && sim.steps() % progress_every == 0) opt.progress(sim.time() / p.max_time, "cutting");
+        if (sim.steps() % progress_every == 0) {
+            throw_if_cancelled(opt.cancel);
+            if (opt.progress) opt.progress(sim.time() / p.max_time, "cutting");
+        }
         return sim.time() < p.max_time;
     };
     if (sim.time() < p.max_time) sim.run(std::numeric_limits<std::size_t>::max(), after_step);

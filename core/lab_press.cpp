@@ -62,8 +62,10 @@ void run_press(Simulation& sim, const PressMeasure& m, const RunOptions& opt, de
             free_samples = force <= 0 ? free_samples + 1 : 0;
             if (free_samples >= 3) return false;
         }
-        if (opt.progress && sim.steps() % progress_every == 0)
-            opt.progress(sim.time() / t_total, turned ? "unloading" : "loading");
+        if (sim.steps() % progress_every == 0) {
+            throw_if_cancelled(opt.cancel);
+            if (opt.progress) opt.progress(sim.time() / t_total, turned ? "unloading" : "loading");
+        }
         return sim.time() < t_total;
     };
     if (sim.time() < t_total) sim.run(std::numeric_limits<std::size_t>::max(), after_step);

@@ -124,6 +124,26 @@ assert set(d["initial"]["errors"]) == {"bending", "compression", "cutting"}
 PY
 test -s "$out/d/residual_bending.csv" && test -s "$out/d/plots/diagnosis_residual_bending.png" || fail "diagnose outputs missing"
 "$stalk" report --in "$out/d" -q && grep -q "Diagnosis" "$out/d/report.md" || fail "report lacks the diagnosis"
+# Ctrl-C / SIGTERM: the run stops within one poll (about 1 % of one test), exits 130, leaves no
+# temporary folder and keeps the complete results already in --out (this diagnosis takes about 24 s on
+# one core of the development machine, the ensemble about 8 s: the signal comes after 3 and 2 s)
+interrupt() {  # interrupt SIGNAL DELAY LOG COMMAND...: the exit code of COMMAND after SIGNAL at DELAY s
+  local sig="$1" delay="$2" log="$3"; shift 3
+  "$@" > "$log" 2>&1 & local pid=$!
+  sleep "$delay"; kill -"$sig" "$pid"
+  local t0=$SECONDS rc=0; wait "$pid" || rc=$?
+  [ $((SECONDS - t0)) -le 10 ] || fail "$1 took $((SECONDS - t0)) s to stop after SIG$sig"
+  return $rc
+}
+sum_before="$(sha256sum "$out/d/diagnosis.json")"
+rc9=0; interrupt TERM 3 "$out/log9" "$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" \
+  --out "$out/d" --threads 1 -q || rc9=$?
+[ "$rc9" -eq 130 ] && grep -q "interrupted" "$out/log9" || fail "diagnose after SIGTERM: rc $rc9 $(cat "$out/log9")"
+[ "$(sha256sum "$out/d/diagnosis.json")" = "$sum_before" ] || fail "an interrupted diagnose changed the previous diagnosis.json"
+rc10=0; interrupt INT 2 "$out/log10" "$stalk" ensemble --config "$cfg" --out "$out/e_int" --members 30 --threads 2 -q || rc10=$?
+[ "$rc10" -eq 130 ] || fail "ensemble after SIGINT: rc $rc10 $(cat "$out/log10")"
+test ! -e "$out/e_int" || fail "an interrupted ensemble left $out/e_int"
+ls "$out" | grep -q '\.tmp\.' && fail "an interrupted run left a temporary folder: $(ls "$out")"
 echo '{"schema_version": "other"}' > "$out/notcal.json"
 set +e
 "$stalk" diagnose --from "$out/notcal.json" --out "$out/d2" 2> "$out/err5"; rc5=$?

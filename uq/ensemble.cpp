@@ -11,6 +11,8 @@ namespace stalk {
 
 namespace {
 const char* const kTests[3] = {"bending", "compression", "cutting"};
+/// A rank's failure text when its runs were cancelled (SIGINT/SIGTERM): every rank then throws Cancelled.
+const char* const kCancelledTag = "\x01" "cancelled";
 
 /// What a member contributes to the statistics of one test (raw, before any averaging).
 struct MemberTest {
@@ -244,6 +246,9 @@ EnsembleResult run_ensemble(const LabSetup& lab, const MaterialSpec& material, c
         } catch (const std::exception& e) {
             runs.failure = std::string("rank ") + std::to_string(rank) + ": " + e.what();
             mine.clear();
+        } catch (const Cancelled&) {  // passed to every rank too, so that none waits in the gather
+            runs.failure = kCancelledTag;
+            mine.clear();
         }
         w.put_str(runs.failure);
         w.put<std::uint64_t>(mine.size());
@@ -260,10 +265,12 @@ EnsembleResult run_ensemble(const LabSetup& lab, const MaterialSpec& material, c
     for (auto& m : members) m.resize(static_cast<std::size_t>(o.members));
     std::vector<char> seen(static_cast<std::size_t>(o.members), 0);
     std::string failure;
+    bool cancelled = false;
     for (const std::string& p : parts) {
         Reader r{p};
         const std::string f = r.get_str();
-        if (!f.empty()) failure += (failure.empty() ? "" : "; ") + f;
+        if (f == kCancelledTag) cancelled = true;
+        else if (!f.empty()) failure += (failure.empty() ? "" : "; ") + f;
         const auto count = r.get<std::uint64_t>();
         for (std::uint64_t i = 0; i < count; ++i) {
             const auto k = r.get<std::uint64_t>();
@@ -273,6 +280,7 @@ EnsembleResult run_ensemble(const LabSetup& lab, const MaterialSpec& material, c
                 if (on[t]) members[t][k] = get_member(r);
         }
     }
+    if (cancelled) throw Cancelled{};
     if (!failure.empty()) throw std::runtime_error("ensemble: simulation failed: " + failure);
     for (std::size_t k = 0; k < seen.size(); ++k)
         if (!seen[k]) throw std::runtime_error("ensemble: member " + std::to_string(k) + " was not run");
