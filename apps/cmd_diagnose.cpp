@@ -214,7 +214,7 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     // the rows the calibration fitted: the same window (calibration.compression_max_deflection)
     const MeasuredSet fit = fit_window(meas, cfg.calibration.objective);
     const OutputRows rows = output_rows(fit);
-    const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space);
+    const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space, cfg.diagnosis.cutting_seeds);
     std::vector<double> theta0;
     for (double p : params) theta0.push_back(std::log(p));
     if (theta0.size() != model.theta_names.size())

@@ -470,6 +470,8 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
         s.boolean("continue_on_structure", o.continue_on_structure);
         s.boolean("holdout", o.holdout);
         s.integer("fallback_candidates", o.fallback_candidates);
+        s.number("min_error_gain", o.min_error_gain);
+        s.integer("cutting_seeds", o.cutting_seeds);
         s.integer("profile_points", o.profile_points);
         s.integer("profile_candidates", o.profile_candidates);
         s.integer("profile_expand", o.profile_expand);

@@ -82,6 +82,8 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"diagnosis.polish_tolerance", "/diagnosis/polish_tolerance"},
             {"diagnosis.profile_points", "/diagnosis/profile_points"},
             {"diagnosis.fallback_candidates", "/diagnosis/fallback_candidates"},
+            {"diagnosis.min_error_gain", "/diagnosis/min_error_gain"},
+            {"diagnosis.cutting_seeds", "/diagnosis/cutting_seeds"},
             {"diagnosis.profile_candidates", "/diagnosis/profile_candidates"},
             {"diagnosis.profile_expand", "/diagnosis/profile_expand"},
             {"diagnosis.profile_neighbour_correlation", "/diagnosis/profile_neighbour_correlation"},

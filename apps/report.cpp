@@ -315,7 +315,10 @@ int cmd_report(const ReportArgs& a) {
                    << ": delta BIC " << r.at("delta_bic").get<double>()
                    << (r.value("reference", "before") == "base_refitted" ? " against the refitted point without it" : "")
                    << (r.at("confirmed").get<bool>()        ? " (confirmed)"
-                       : !r.value("error_improved", true) ? " (not confirmed: the geometric mean of the errors of the tests it acts on rises)"
+                       : !r.value("error_improved", true)
+                           ? (r.value("error_gain", -1.0) < 0
+                                  ? " (not confirmed: the geometric mean of the errors of the tests it acts on rises)"
+                                  : " (not confirmed: the geometric mean of the errors of the tests it acts on falls by less than its standard error)")
                        : !(r.at("delta_bic").get<double>() < 0) ? " (not confirmed: BIC)"
                        : !held                                   ? " (not confirmed: the gain does not hold on the held-out seeds)"
                                                                 : " (not confirmed: the fitted size is not resolved)");

@@ -47,6 +47,8 @@ void validate(const DiagnoseOptions& o) {
     if (o.profile_points < 0 || o.profile_points > 9) bad("profile_points", "lie in [0, 9]", std::to_string(o.profile_points));
     if (o.profile_candidates < 1) bad("profile_candidates", "be >= 1", std::to_string(o.profile_candidates));
     if (o.fallback_candidates < 0 || o.fallback_candidates > 8) bad("fallback_candidates", "lie in [0, 8]", std::to_string(o.fallback_candidates));
+    if (!(o.min_error_gain >= 0 && o.min_error_gain <= 10)) bad("min_error_gain", "lie in [0, 10]", fmt(o.min_error_gain));
+    if (o.cutting_seeds < 1 || o.cutting_seeds > 64) bad("cutting_seeds", "lie in [1, 64]", std::to_string(o.cutting_seeds));
     if (o.profile_expand < 0 || o.profile_expand > 10) bad("profile_expand", "lie in [0, 10]", std::to_string(o.profile_expand));
     if (!(o.profile_neighbour_correlation >= 0 && o.profile_neighbour_correlation <= 1))
         bad("profile_neighbour_correlation", "lie in [0, 1]", fmt(o.profile_neighbour_correlation));
@@ -352,7 +354,7 @@ void judge_round(Context& ctx, DiagnosisRound& R, const std::string& effect, boo
                     (earlier_effects ? std::string("strengths and earlier effects") : std::string("strengths")) +
                     " improved too)");
     }
-    confirm(R, ctx.opt.alpha);
+    confirm(R, ctx.opt.alpha, ctx.opt.min_error_gain);
     if (R.confirmed && ctx.opt.holdout) {
         // the gain on seeds the fit never saw (DiagnoseOptions::holdout)
         R.holdout_run = true;
@@ -366,7 +368,7 @@ void judge_round(Context& ctx, DiagnosisRound& R, const std::string& effect, boo
             R.holdout_failed = true;
             R.holdout_chi2_reference = R.holdout_chi2_after = NAN;
         }
-        confirm(R, ctx.opt.alpha);
+        confirm(R, ctx.opt.alpha, ctx.opt.min_error_gain);
         ctx.say("  on " + std::to_string(holdout_seeds.size()) + " held-out seeds: chi2 " + fmt(R.holdout_chi2_reference) +
                 " -> " + fmt(R.holdout_chi2_after) + ", dBIC " + fmt(R.holdout_delta_bic) +
                 (R.holdout_passed ? "" : " (the gain does not hold on other seeds)"));
@@ -577,7 +579,8 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
                     ", error (geometric mean over " + info.acts_on + ") " + fmt(ref.geometric_error(info.acts_on)) +
                     " -> " + fmt(R.after.geometric_error(info.acts_on)) +
                     (R.confirmed              ? " (confirmed)"
-                     : !R.error_improved      ? " (not confirmed: the error rises)"
+                     : !R.error_improved      ? (R.error_gain < 0 ? " (not confirmed: the error rises)"
+                                                                  : " (not confirmed: the error falls by less than its standard error)")
                      : !(R.delta_bic < 0)     ? " (not confirmed: BIC)"
                      : !R.holdout_passed      ? " (not confirmed: not on the held-out seeds)"
                                               : " (not confirmed: the size is not resolved)"));

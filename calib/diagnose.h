@@ -102,8 +102,12 @@ struct DiagnosisModel {
 
 /// The virtual laboratory as a DiagnosisModel: theta = log(S_C, S_T, S_S [, E]) at `cov`; all
 /// points x tests x seeds of a batch run in one OpenMP loop, each simulation single-threaded.
+/// cutting_seeds (DiagnoseOptions::cutting_seeds): each seed's cutting work is the mean over that many
+/// specimens, cutting_specimen_seed(seed, k) for k = 0 .. cutting_seeds - 1, summed in that order.
 DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
-                         const ParameterSpace& space);
+                         const ParameterSpace& space, int cutting_seeds = 1);
+/// The k-th cutting specimen of a model seed: the seed itself for k = 0, derive_seed(seed, "cut", k) after.
+std::uint64_t cutting_specimen_seed(std::uint64_t seed, int k);
 
 /// |first-order correlation| with the leader of the profile at or above which a significant candidate the
 /// profile waves left out is profiled as well (one more wave), so that the profile can rank it and the
@@ -148,6 +152,16 @@ struct DiagnoseOptions {
     /// Default 0: on the bundled data 1 confirms seating after the refused compliance and goes on to a
     /// second round, past the 30-minute budget (README, session 14).
     int fallback_candidates = 0;
+    /// How far the error must fall for a confirmation, in standard errors of the reference's log
+    /// geometric error (FitState::log_error_se; the errors' jackknife over the common seeds): ln G_ref -
+    /// ln G_after >= min_error_gain x se. 0 = "must not rise" (the rule before session 15). Session 14,
+    /// the bundled data with a fallback: a seating offset was confirmed at 0.433 -> 0.4325 (0.1 %).
+    double min_error_gain = 1.0;
+    /// Specimens per seed in the cutting test (the model's cutting work for a seed is their mean; 1 = one
+    /// specimen per seed, as the curves). The cutting work is one row with a large seed scatter: over the
+    /// 3 common seeds the model mean's noise makes that row weigh little in chi2. A cut costs about a
+    /// tenth of a bending test. In [1, 64].
+    int cutting_seeds = 1;
     int mc_draws = 20000;                       ///< draws of the family-wise adjustment
     std::uint64_t mc_seed = 1;                  ///< its generator seed (round r uses derive_seed(mc_seed, r))
 };
@@ -179,6 +193,10 @@ struct FitState {
     /// Geometric mean of the per-test errors (each at least its standard error) over the tests named in
     /// `acts_on` (a list such as EffectInfo::acts_on; empty = all): the confirmation rule's measure.
     double geometric_error(const std::string& acts_on = "") const;
+    /// Standard error of ln geometric_error(acts_on) from the per-test jackknife errors, tests taken as
+    /// independent: sqrt(sum (se_i / e_i)^2) / n, e_i counted at no less than se_i (0 without seeds to
+    /// jackknife). Unpaired: with common seeds the gain of a refit is less noisy than this.
+    double log_error_se(const std::string& acts_on = "") const;
 };
 
 struct CandidateScore {
@@ -253,7 +271,7 @@ bool keep_polish(const FitState& calibrated, const FitState& polished, double to
 /// The confirmation rule: BIC falls, the per-test error does not rise and the fitted size is resolved
 /// (|gamma| > z_alpha se, one-sided where only gamma > 0 is physical); sets the round's flags.
 struct DiagnosisRound;
-void confirm(DiagnosisRound& r, double alpha = 0.05);
+void confirm(DiagnosisRound& r, double alpha = 0.05, double min_error_gain = 1.0);
 
 struct DiagnosisRound {
     int round = 1;    ///< the screening round (1-based); attempts after a refusal share it
@@ -288,7 +306,11 @@ struct DiagnosisRound {
     bool holdout_failed = false;  ///< a held-out run failed (blew up): not confirmed, the chi2s are NaN
     bool holdout_passed = true;  ///< not run, or run and holdout_delta_bic < 0
     bool confirmed = false;    ///< against reference(): delta_bic < 0, error_improved, size_resolved and holdout_passed
-    bool error_improved = false;  ///< geometric_error over the chosen effect's tests does not rise
+    /// geometric_error over the chosen effect's tests falls by at least min_error_gain x the reference's
+    /// log_error_se (error_gain >= error_gain_required)
+    bool error_improved = false;
+    double error_gain = 0;           ///< ln(G_reference / G_after) over the chosen effect's tests
+    double error_gain_required = 0;  ///< min_error_gain x reference().log_error_se
     bool size_resolved = false;   ///< |gamma| / gamma_se beyond the normal quantile of alpha
     double delta_bic = 0, delta_aic = 0;
     FitState after;

@@ -19,6 +19,8 @@ nlohmann::json to_json(const DiagnoseOptions& o) {
             {"continue_on_structure", o.continue_on_structure},
             {"holdout", o.holdout},
             {"fallback_candidates", o.fallback_candidates},
+            {"min_error_gain", o.min_error_gain},
+            {"cutting_seeds", o.cutting_seeds},
             {"profile_points", o.profile_points},
             {"profile_candidates", o.profile_candidates},
             {"profile_expand", o.profile_expand},
@@ -110,6 +112,8 @@ nlohmann::json to_json(const Diagnosis& d) {
             jr["delta_aic"] = r.delta_aic;
             jr["confirmed"] = r.confirmed;
             jr["error_improved"] = r.error_improved;
+            jr["error_gain"] = r.error_gain;
+            jr["error_gain_required"] = r.error_gain_required;
             jr["size_resolved"] = r.size_resolved;
             jr["split_start"] = r.split_start;
         }

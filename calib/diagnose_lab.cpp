@@ -3,6 +3,8 @@
 // OpenMP loop of single-threaded simulations.
 #include "calib/diagnose.h"
 
+#include "core/seeding.h"
+
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -10,6 +12,11 @@
 #include <vector>
 
 namespace stalk {
+
+std::uint64_t cutting_specimen_seed(std::uint64_t seed, int k) {
+    constexpr std::uint64_t kTag = 0x637574;  // "cut": the extra cutting specimens of a seed
+    return k == 0 ? seed : derive_seed(seed, kTag, static_cast<std::uint64_t>(k));
+}
 
 std::vector<std::size_t> OutputRows::rows_of(const std::string& t) const {
     std::vector<std::size_t> r;
@@ -47,7 +54,8 @@ OutputRows output_rows(const MeasuredSet& meas) {
 }
 
 DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
-                         const ParameterSpace& space) {
+                         const ParameterSpace& space, int cutting_seeds) {
+    if (cutting_seeds < 1) throw std::invalid_argument("lab_model: cutting_seeds must be >= 1 (got " + std::to_string(cutting_seeds) + ")");
     DiagnosisModel m;
     m.theta_names = {"log_S_C", "log_S_T", "log_S_S"};
     m.theta_lower.assign(3, std::log(space.strength_min));
@@ -80,17 +88,20 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
         struct Task {
             std::size_t p, s;
             int test;
+            int sub = 0;  ///< cutting: which of the seed's cutting_seeds specimens
         };
         std::vector<Task> tasks;
         for (std::size_t p = 0; p < np; ++p)
             for (std::size_t s = 0; s < ns; ++s) {
                 if (bend) tasks.push_back({p, s, 0});  // the longest first: better load balance
                 if (comp) tasks.push_back({p, s, 1});
-                if (cut) tasks.push_back({p, s, 2});
+                if (cut)
+                    for (int k = 0; k < cutting_seeds; ++k) tasks.push_back({p, s, 2, k});
             }
         std::vector<Eigen::MatrixXd> out(np, Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(nrows), static_cast<Eigen::Index>(ns)));
         std::vector<std::string> failures(tasks.size());
         std::vector<std::exception_ptr> errors(tasks.size());  // what is not a failed simulation (Cancelled)
+        std::vector<double> work(tasks.size(), 0.0);           // cutting work per task, averaged in task order below
 #pragma omp parallel for schedule(dynamic, 1)
         for (std::ptrdiff_t k = 0; k < static_cast<std::ptrdiff_t>(tasks.size()); ++k) {
             const Task t = tasks[k];
@@ -103,7 +114,7 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
                     const std::vector<double> f = resample(to_curve(run_compression(L.specimen, mats[t.p], L.compression, seeds[t.s], L.run)), comp_grid);
                     for (std::size_t i = 0; i < rc.size(); ++i) out[t.p](rc[i], t.s) = f[i];
                 } else {
-                    out[t.p](rw[0], t.s) = run_cutting(L.specimen, mats[t.p], L.cutting, seeds[t.s], L.run).cutting_work;
+                    work[k] = run_cutting(L.specimen, mats[t.p], L.cutting, cutting_specimen_seed(seeds[t.s], t.sub), L.run).cutting_work;
                 }
             } catch (const std::exception& e) {
                 failures[k] = std::string(t.test == 0 ? "bending" : t.test == 1 ? "compression" : "cutting") + " seed " +
@@ -113,6 +124,12 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
             }
         }
         rethrow_task_errors(errors);
+        if (cut) {
+            for (std::size_t p = 0; p < np; ++p)
+                for (std::size_t s = 0; s < ns; ++s) out[p](rw[0], s) = 0;
+            for (std::size_t k = 0; k < tasks.size(); ++k)
+                if (tasks[k].test == 2) out[tasks[k].p](rw[0], tasks[k].s) += work[k] / cutting_seeds;
+        }
         std::string failure;
         for (const std::string& f : failures)
             if (!f.empty()) failure += (failure.empty() ? "" : "; ") + f;

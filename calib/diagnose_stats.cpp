@@ -299,7 +299,19 @@ const FitState& DiagnosisRound::reference() const {
     return base_refitted.geometric_error(acts_on) <= before.geometric_error(acts_on) ? base_refitted : before;
 }
 
-void confirm(DiagnosisRound& r, double alpha) {
+double FitState::log_error_se(const std::string& acts_on) const {
+    double s = 0;
+    int n = 0;
+    for (const TestError& e : errors)
+        if (acts_on.empty() || acts_on.find(e.test) != std::string::npos) {
+            const double rel = e.error_se / std::max({e.error, e.error_se, 1e-12});
+            s += rel * rel;
+            ++n;
+        }
+    return n == 0 ? 0.0 : std::sqrt(s) / n;
+}
+
+void confirm(DiagnosisRound& r, double alpha, double min_error_gain) {
     const FitState& ref = r.reference();
     r.delta_bic = r.after.bic - ref.bic;
     r.delta_aic = r.after.aic - ref.aic;
@@ -316,7 +328,12 @@ void confirm(DiagnosisRound& r, double alpha) {
     // moved the cutting work from 0.04 to 7.7 sd; the pith, found next, brought it back). The report
     // shows every test before and after.
     const std::string acts_on = r.chosen.empty() ? std::string() : effect_info(r.chosen).acts_on;
-    r.error_improved = r.after.geometric_error(acts_on) <= ref.geometric_error(acts_on);
+    //
+    // And it must fall by more than its seed noise (DiagnoseOptions::min_error_gain standard errors of
+    // ln G): a gain of 0.1 % (session 14, bundled data, seating with a fallback) is no gain.
+    r.error_gain = std::log(ref.geometric_error(acts_on) / r.after.geometric_error(acts_on));
+    r.error_gain_required = min_error_gain * ref.log_error_se(acts_on);
+    r.error_improved = r.error_gain >= r.error_gain_required;
     // The fitted size must be resolved: |gamma| / se beyond the normal quantile of alpha (one-sided when
     // only gamma > 0 is physical), the Wald form of the score test that chose it. A refit can lower BIC
     // by fitting the fixed seed noise of the common seeds with a size it cannot resolve (session 6: a

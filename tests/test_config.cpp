@@ -141,6 +141,8 @@ StudyConfig all_changed() {
     g.continue_on_structure = false;
     g.holdout = false;
     g.fallback_candidates = 3;  // default 0
+    g.min_error_gain = 0.5;     // default 1
+    g.cutting_seeds = 4;        // default 1
     g.profile_points = 5;
     g.profile_candidates = 3;
     g.profile_expand = 1;  // default 2
@@ -204,6 +206,8 @@ TEST_CASE("config: defaults and round trip", "[config]") {
         CHECK(r.diagnosis.profile_neighbour_correlation == 0.7);
         CHECK_FALSE(r.diagnosis.holdout);
         CHECK(r.diagnosis.fallback_candidates == 3);
+        CHECK(r.diagnosis.min_error_gain == 0.5);
+        CHECK(r.diagnosis.cutting_seeds == 4);
         CHECK(r.diagnosis.polish_tolerance == 2.5);
         CHECK(r.diagnosis.candidates.front() == "seating");
         CHECK(r.covs == std::vector<double>{0.1, 0.3, 0.5, 0.7, 0.9, 0.95});
@@ -281,6 +285,8 @@ TEST_CASE("config: bad input names the file, the JSON path and the rule", "[conf
     SECTION("the diagnosis section") {
         require_config_error(fixture("bad_diagnosis_alpha.json"), "/diagnosis/alpha", {"must lie in (0, 1)", "(got 1.5)"});
         require_config_error(fixture("bad_diagnosis_fallback.json"), "/diagnosis/fallback_candidates", {"must lie in [0, 8]", "(got -1)"});
+        require_config_error(fixture("bad_diagnosis_min_gain.json"), "/diagnosis/min_error_gain", {"must lie in [0, 10]", "(got -0.5)"});
+        require_config_error(fixture("bad_diagnosis_cutting_seeds.json"), "/diagnosis/cutting_seeds", {"must lie in [1, 64]", "(got 0)"});
         require_config_error(fixture("bad_diagnosis_candidate.json"), "/diagnosis/candidates",
                              {"must name effects of the library", "unknown effect \"magic\"", "known: compliance, seating"});
     }

@@ -552,6 +552,56 @@ TEST_CASE("a polish that raises the geometric error more than the tolerance is r
     CHECK(keep_polish(bad, cal, 1.0));
 }
 
+TEST_CASE("an effect is confirmed only when the error falls by more than its standard error", "[diagnose]") {
+    // compliance acts on bending and compression; both errors known to 5 % (jackknife se over the seeds)
+    auto state = [](double bic, double e_bend, double e_comp) {
+        FitState s;
+        s.bic = bic;
+        s.errors = {TestError{"bending", e_bend, 0.05 * e_bend}, TestError{"compression", e_comp, 0.05 * e_comp},
+                    TestError{"cutting", 2.0, 0.5}};
+        return s;
+    };
+    DiagnosisRound r;
+    r.chosen = "compliance";
+    r.before = state(100.0, 0.30, 0.40);
+    const std::string on = effect_info("compliance").acts_on;
+    // ln G = (ln e_b + ln e_c) / 2: se = sqrt(0.05^2 + 0.05^2) / 2 (the cutting row is not among them)
+    CHECK(r.before.log_error_se(on) == Approx(0.05 * std::sqrt(2.0) / 2).epsilon(1e-12));
+    // all three tests: sqrt(0.05^2 + 0.05^2 + 0.25^2) / 3
+    CHECK(r.before.log_error_se() == Approx(std::sqrt(0.0025 + 0.0025 + 0.0625) / 3).epsilon(1e-12));
+    // an error below its se counts at the se (relative se 1), as in geometric_error
+    FitState tiny;
+    tiny.errors = {TestError{"bending", 0.01, 0.02}};
+    CHECK(tiny.log_error_se() == 1.0);
+    // BIC falls by 10 and the errors by 0.1 % (session 14's bundled seating: 0.433 -> 0.4325): no gain
+    r.after = state(90.0, 0.2997, 0.3996);
+    confirm(r, 0.05, 1.0);
+    CHECK(r.error_gain == Approx(std::log(1 / 0.999)).epsilon(1e-9));
+    CHECK(r.error_gain_required == Approx(0.0353553).epsilon(1e-5));
+    CHECK_FALSE(r.error_improved);
+    CHECK_FALSE(r.confirmed);
+    confirm(r, 0.05, 0.0);  // min_error_gain 0: "must not rise", the rule before session 15
+    CHECK(r.error_improved);
+    CHECK(r.confirmed);
+    // 0.30 -> 0.29 and 0.40 -> 0.38: gain (ln(30/29) + ln(40/38)) / 2 = 0.0426, 1.2 se
+    r.after = state(90.0, 0.29, 0.38);
+    confirm(r, 0.05, 1.0);
+    CHECK(r.error_gain == Approx(0.5 * (std::log(30.0 / 29) + std::log(40.0 / 38))).epsilon(1e-12));
+    CHECK(r.error_improved);
+    CHECK(r.confirmed);
+    confirm(r, 0.05, 1.5);  // 1.2 se is not 1.5
+    CHECK_FALSE(r.error_improved);
+    // without seeds to jackknife (se 0) the rule is "must not rise": an unchanged error passes
+    DiagnosisRound q;
+    q.before.bic = 100;
+    q.before.errors = {TestError{"bending", 0.3}};
+    q.after = q.before;
+    q.after.bic = 90;
+    confirm(q, 0.05, 1.0);
+    CHECK(q.error_gain_required == 0.0);
+    CHECK(q.error_improved);
+}
+
 TEST_CASE("an effect is confirmed only when BIC falls and the per-test error does not rise", "[diagnose]") {
     auto state = [](double bic, double e_bend, double e_comp, double e_cut) {
         FitState s;
