@@ -167,7 +167,16 @@ CalibrationResult calibrate_into(const fs::path& dir, const StudyConfig& cfg, co
     align_protocols(aligned, meas);
     const json j = results_json(r, cfg, meas, cov, a, aligned);
     write_file_atomically(dir / "results.json", [&](std::ostream& os) { os << j.dump(2) << '\n'; });
-    if (!r.interrupted) write_best_fit(dir, aligned, meas, r.best_material, o.objective.seeds);
+    if (!r.interrupted) {
+        try {
+            write_best_fit(dir, aligned, meas, r.best_material, o.objective.seeds);
+        } catch (const Cancelled&) {  // results.json and history.jsonl are complete; --resume writes the rest
+            std::error_code ec;
+            fs::remove_all(dir / "vtk.tmp", ec);
+            std::fprintf(stderr, "\ninterrupted while writing the best-fit curves: rerun with --resume to write them\n");
+            throw;
+        }
+    }
     return r;
 }
 

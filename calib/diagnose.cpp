@@ -388,6 +388,10 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
     if (theta0.size() != model.theta_names.size())
         throw std::invalid_argument("diagnose: theta0 has " + std::to_string(theta0.size()) + " entries, the model " +
                                     std::to_string(model.theta_names.size()));
+    if (model.cutting_seeds != opt.cutting_seeds)
+        throw std::invalid_argument("diagnose: the model runs " + std::to_string(model.cutting_seeds) +
+                                    " cutting specimens per seed but /diagnosis/cutting_seeds is " + std::to_string(opt.cutting_seeds) +
+                                    " (build the model with lab_model(..., cutting_seeds))");
     Diagnosis d;
     d.rows = rows;
     d.options = opt;

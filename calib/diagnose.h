@@ -98,6 +98,9 @@ struct DiagnosisModel {
     std::vector<std::string> theta_names;
     std::vector<double> theta_lower, theta_upper;  ///< bounds of theta (log)
     std::function<std::vector<Eigen::MatrixXd>(const std::vector<ModelPoint>&, const std::vector<std::uint64_t>&)> run;
+    /// Cutting specimens per seed the model runs (lab_model's cutting_seeds); diagnose() refuses options
+    /// whose DiagnoseOptions::cutting_seeds differ, so that diagnosis.json states what was run.
+    int cutting_seeds = 1;
 };
 
 /// The virtual laboratory as a DiagnosisModel: theta = log(S_C, S_T, S_S [, E]) at `cov`; all

@@ -57,6 +57,7 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
                          const ParameterSpace& space, int cutting_seeds) {
     if (cutting_seeds < 1) throw std::invalid_argument("lab_model: cutting_seeds must be >= 1 (got " + std::to_string(cutting_seeds) + ")");
     DiagnosisModel m;
+    m.cutting_seeds = cutting_seeds;
     m.theta_names = {"log_S_C", "log_S_T", "log_S_S"};
     m.theta_lower.assign(3, std::log(space.strength_min));
     m.theta_upper.assign(3, std::log(space.strength_max));
@@ -118,7 +119,7 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
                 }
             } catch (const std::exception& e) {
                 failures[k] = std::string(t.test == 0 ? "bending" : t.test == 1 ? "compression" : "cutting") + " seed " +
-                              std::to_string(seeds[t.s]) + ": " + e.what();
+                              std::to_string(t.test == 2 ? cutting_specimen_seed(seeds[t.s], t.sub) : seeds[t.s]) + ": " + e.what();
             } catch (...) {
                 errors[k] = std::current_exception();
             }

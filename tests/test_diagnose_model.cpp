@@ -48,5 +48,10 @@ TEST_CASE("the model's cutting work of a seed is the mean over its cutting speci
         CHECK(three(0, c) != one(0, c));  // brittle cuts of different specimens differ
     }
     CHECK_THROWS_AS(lab_model(lab, meas, rows, cov, CalibrationOptions{}.space, 0), std::invalid_argument);
+    // the diagnosis states what the model ran: options that say otherwise are refused
+    DiagnoseOptions o;
+    o.cutting_seeds = 3;
+    CHECK_THROWS_WITH(diagnose(lab_model(lab, meas, rows, cov, CalibrationOptions{}.space, 1), rows, theta, o),
+                      Catch::Contains("runs 1 cutting specimens per seed but /diagnosis/cutting_seeds is 3"));
     omp_set_num_threads(1);
 }
