@@ -140,7 +140,7 @@ rc9=0; interrupt TERM 3 "$out/log9" "$stalk" diagnose --from "$out/c" --config "
   --out "$out/d" --threads 1 -q || rc9=$?
 [ "$rc9" -eq 130 ] && grep -q "interrupted" "$out/log9" || fail "diagnose after SIGTERM: rc $rc9 $(cat "$out/log9")"
 [ "$(sha256sum "$out/d/diagnosis.json")" = "$sum_before" ] || fail "an interrupted diagnose changed the previous diagnosis.json"
-rc10=0; interrupt INT 2 "$out/log10" "$stalk" ensemble --config "$cfg" --out "$out/e_int" --members 30 --threads 2 -q || rc10=$?
+rc10=0; interrupt INT 2 "$out/log10" "$stalk" ensemble --config "$cfg" --measurements "$meas" --out "$out/e_int" --members 30 --threads 2 -q || rc10=$?
 [ "$rc10" -eq 130 ] || fail "ensemble after SIGINT: rc $rc10 $(cat "$out/log10")"
 test ! -e "$out/e_int" || fail "an interrupted ensemble left $out/e_int"
 ls "$out" | grep -q '\.tmp\.' && fail "an interrupted run left a temporary folder: $(ls "$out")"
