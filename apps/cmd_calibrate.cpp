@@ -269,11 +269,19 @@ int cmd_convergence(const CalibrateArgs& a) {
     const std::vector<std::uint64_t> seeds =
         !a.seeds.empty() ? a.seeds : deterministic ? std::vector<std::uint64_t>{cfg.seed} : cfg.calibration.objective.seeds;
     auto wants = [&](const char* t) { return a.tests.empty() || std::find(a.tests.begin(), a.tests.end(), t) != a.tests.end(); };
+    const bool created = !a.out.empty() && !fs::exists(a.out);
     if (!a.out.empty()) fs::create_directories(a.out);  // fail before the runs, not after them
     if (!a.quiet)
         std::fprintf(stderr, "convergence: each test at its speed and at half of it (cutting: half the time step), %zu seed(s), CoV %g...\n",
                      seeds.size(), mat.strength.cov_tensile);
-    const auto rows = speed_convergence(lab, mat, seeds, wants("bending"), wants("compression"), wants("cutting"));
+    std::vector<ConvergenceRow> rows;
+    try {
+        rows = speed_convergence(lab, mat, seeds, wants("bending"), wants("compression"), wants("cutting"));
+    } catch (const Cancelled&) {  // leave no empty folder behind that this run made
+        std::error_code ec;
+        if (created && fs::is_empty(a.out, ec)) fs::remove(a.out, ec);
+        throw;
+    }
     const std::string md = convergence_markdown(rows);
     if (!a.out.empty()) {
         json j;
