@@ -316,9 +316,9 @@ int cmd_report(const ReportArgs& a) {
                    << (r.value("reference", "before") == "base_refitted" ? " against the refitted point without it" : "")
                    << (r.at("confirmed").get<bool>()        ? " (confirmed)"
                        : !r.value("error_improved", true)
-                           ? (r.value("error_gain", -1.0) < 0
+                           ? (!(r.contains("error_gain") && r.at("error_gain").is_number() && r.at("error_gain").get<double>() >= 0)
                                   ? " (not confirmed: the geometric mean of the errors of the tests it acts on rises)"
-                                  : " (not confirmed: the geometric mean of the errors of the tests it acts on falls by less than its standard error)")
+                                  : " (not confirmed: the geometric mean of the errors of the tests it acts on falls by less than min_error_gain x its standard error)")
                        : !(r.at("delta_bic").get<double>() < 0) ? " (not confirmed: BIC)"
                        : !held                                   ? " (not confirmed: the gain does not hold on the held-out seeds)"
                                                                 : " (not confirmed: the fitted size is not resolved)");

@@ -418,6 +418,7 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
     };
     run_stage("global", opt.optimiser.global_algorithm, opt.optimiser.global_evaluations, false);
     if (!res.interrupted) run_stage("local", opt.optimiser.local_algorithm, opt.optimiser.local_evaluations, true);
+    if (!have_best) throw Cancelled{};  // cancelled inside the first evaluation: nothing to report or keep
     res.best_material = material_at(lab, res.best.params, opt.cov);
     res.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return res;

@@ -584,7 +584,9 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
                     " -> " + fmt(R.after.geometric_error(info.acts_on)) +
                     (R.confirmed              ? " (confirmed)"
                      : !R.error_improved      ? (R.error_gain < 0 ? " (not confirmed: the error rises)"
-                                                                  : " (not confirmed: the error falls by less than its standard error)")
+                                                                  : " (not confirmed: the error falls by " + fmt(R.error_gain) +
+                                                                        " in ln, less than min_error_gain x its standard error, " +
+                                                                        fmt(R.error_gain_required) + ")")
                      : !(R.delta_bic < 0)     ? " (not confirmed: BIC)"
                      : !R.holdout_passed      ? " (not confirmed: not on the held-out seeds)"
                                               : " (not confirmed: the size is not resolved)"));

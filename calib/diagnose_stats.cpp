@@ -304,7 +304,9 @@ double FitState::log_error_se(const std::string& acts_on) const {
     int n = 0;
     for (const TestError& e : errors)
         if (acts_on.empty() || acts_on.find(e.test) != std::string::npos) {
-            const double rel = e.error_se / std::max({e.error, e.error_se, 1e-12});
+            // a term counted at its se (error <= se, see geometric_error) is ln se at both ends and
+            // hardly moves with the seeds: no noise of its own
+            const double rel = e.error > e.error_se ? e.error_se / e.error : 0.0;
             s += rel * rel;
             ++n;
         }
@@ -331,7 +333,8 @@ void confirm(DiagnosisRound& r, double alpha, double min_error_gain) {
     //
     // And it must fall by more than its seed noise (DiagnoseOptions::min_error_gain standard errors of
     // ln G): a gain of 0.1 % (session 14, bundled data, seating with a fallback) is no gain.
-    r.error_gain = std::log(ref.geometric_error(acts_on) / r.after.geometric_error(acts_on));
+    const double g_ref = ref.geometric_error(acts_on), g_after = r.after.geometric_error(acts_on);
+    r.error_gain = g_ref > 0 && g_after > 0 ? std::log(g_ref / g_after) : 0.0;  // 0: no rows of those tests
     r.error_gain_required = min_error_gain * ref.log_error_se(acts_on);
     r.error_improved = r.error_gain >= r.error_gain_required;
     // The fitted size must be resolved: |gamma| / se beyond the normal quantile of alpha (one-sided when

@@ -18,6 +18,7 @@ namespace stalk {
 
 TestRun run_cutting(const SpecimenSpec& spec, const MaterialSpec& mat, const CuttingProtocol& p, std::uint64_t seed,
                     const RunOptions& opt) {
+    throw_if_cancelled(opt.cancel);  // a run queued in a batch does not start after a cancel
     validate(p, spec.diameter);
     detail::RunTracker tr;
     tr.run.test = "cutting";

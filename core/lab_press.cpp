@@ -76,6 +76,7 @@ void run_press(Simulation& sim, const PressMeasure& m, const RunOptions& opt, de
 
 TestRun run_bending(const SpecimenSpec& spec, const MaterialSpec& mat, const BendingProtocol& p, std::uint64_t seed,
                     const RunOptions& opt) {
+    throw_if_cancelled(opt.cancel);  // a run queued in a batch does not start after a cancel
     validate(p, spec.diameter);
     detail::RunTracker tr;
     tr.run.test = "bending";
@@ -113,6 +114,7 @@ TestRun run_bending(const SpecimenSpec& spec, const MaterialSpec& mat, const Ben
 
 TestRun run_compression(const SpecimenSpec& spec, const MaterialSpec& mat, const CompressionProtocol& p,
                         std::uint64_t seed, const RunOptions& opt) {
+    throw_if_cancelled(opt.cancel);
     validate(p);
     detail::RunTracker tr;
     tr.run.test = "compression";

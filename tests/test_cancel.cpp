@@ -44,6 +44,10 @@ TEST_CASE("a cancelled test stops at its next poll with Cancelled", "[cancel]") 
         };
         CHECK_THROWS_AS(run(), Cancelled);
         CHECK(calls == 5);
+        // a run that would start after the cancel (queued in a batch) does not start: no report at all
+        calls = 0;
+        CHECK_THROWS_AS(run(), Cancelled);
+        CHECK(calls == 0);
         // without the flag the same run completes (the poll changes nothing else)
         flag = false;
         calls = 0;
@@ -116,6 +120,13 @@ TEST_CASE("a calibration cancelled inside an evaluation keeps the finished ones 
     const CalibrationResult cut = calibrate(lc, meas, oc, &log1);
     CHECK(cut.interrupted);
     CHECK(cut.history.size() == 2);  // the 3rd, cancelled in its simulations, is neither kept nor logged
+
+    // cancelled inside the first evaluation there is no best point: Cancelled, and nothing logged
+    flag = true;
+    EvaluationLog log0(tmp.path / "first.jsonl", false);
+    CHECK_THROWS_AS(calibrate(lc, meas, o, &log0), Cancelled);
+    CHECK(log0.cached() == 0);
+    flag = false;
 
     EvaluationLog log2(tmp.path / "history.jsonl", true);
     CHECK(log2.cached() == 2);

@@ -569,10 +569,10 @@ TEST_CASE("an effect is confirmed only when the error falls by more than its sta
     CHECK(r.before.log_error_se(on) == Approx(0.05 * std::sqrt(2.0) / 2).epsilon(1e-12));
     // all three tests: sqrt(0.05^2 + 0.05^2 + 0.25^2) / 3
     CHECK(r.before.log_error_se() == Approx(std::sqrt(0.0025 + 0.0025 + 0.0625) / 3).epsilon(1e-12));
-    // an error below its se counts at the se (relative se 1), as in geometric_error
+    // an error below its se counts at the se in geometric_error: ln se at both ends, no noise of its own
     FitState tiny;
-    tiny.errors = {TestError{"bending", 0.01, 0.02}};
-    CHECK(tiny.log_error_se() == 1.0);
+    tiny.errors = {TestError{"bending", 0.01, 0.02}, TestError{"compression", 0.2, 0.02}};
+    CHECK(tiny.log_error_se() == Approx(0.1 / 2).epsilon(1e-12));
     // BIC falls by 10 and the errors by 0.1 % (session 14's bundled seating: 0.433 -> 0.4325): no gain
     r.after = state(90.0, 0.2997, 0.3996);
     confirm(r, 0.05, 1.0);
