@@ -125,12 +125,8 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
             }
         }
         rethrow_task_errors(errors);
-        if (cut) {
-            for (std::size_t p = 0; p < np; ++p)
-                for (std::size_t s = 0; s < ns; ++s) out[p](rw[0], s) = 0;
-            for (std::size_t k = 0; k < tasks.size(); ++k)
-                if (tasks[k].test == 2) out[tasks[k].p](rw[0], tasks[k].s) += work[k] / cutting_seeds;
-        }
+        for (std::size_t k = 0; k < tasks.size(); ++k)  // out starts at zero; task order fixes the sum's order
+            if (tasks[k].test == 2) out[tasks[k].p](rw[0], tasks[k].s) += work[k] / cutting_seeds;
         std::string failure;
         for (const std::string& f : failures)
             if (!f.empty()) failure += (failure.empty() ? "" : "; ") + f;
