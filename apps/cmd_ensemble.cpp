@@ -5,7 +5,9 @@
 //   DIR/ensemble.json  parameters and their source, member seeds, scalar statistics and the scatter test
 //                      (is the seed scatter significant against the measured scatter; share of the
 //                      measured curve inside the bands; band width against the number of seeds)
-// Under `mpirun -np K stalk ensemble ...` the members are split over the ranks; rank 0 writes.
+// The two files are written under staging names and renamed into place together at the end: an error or
+// a crash while they are written leaves the previous pair. Under `mpirun -np K stalk ensemble ...` the
+// members are split over the ranks; rank 0 writes.
 #include "apps/commands.h"
 #include "apps/config.h"
 #include "core/atomic_file.h"
@@ -15,6 +17,8 @@
 #include "uq/scatter_test.h"
 
 #include <omp.h>
+
+#include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
@@ -26,6 +30,37 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace stalk::app {
+
+namespace {
+
+/// Two output files that belong together: written under "<name>.new.<pid>" and renamed into place by
+/// commit(); the staging files are removed if commit() is not reached.
+class StagedPair {
+   public:
+    StagedPair(fs::path first, fs::path second) : target_{std::move(first), std::move(second)} {
+        for (int k = 0; k < 2; ++k) stage_[k] = target_[k].string() + ".new." + std::to_string(::getpid());
+    }
+    ~StagedPair() {
+        std::error_code ec;
+        for (const fs::path& p : stage_) fs::remove(p, ec);
+    }
+    StagedPair(const StagedPair&) = delete;
+    StagedPair& operator=(const StagedPair&) = delete;
+    const fs::path& first_stage() const { return stage_[0]; }
+    const fs::path& second_stage() const { return stage_[1]; }
+    void commit() {
+        for (int k = 0; k < 2; ++k) {
+            std::error_code ec;
+            fs::rename(stage_[k], target_[k], ec);
+            if (ec) throw std::runtime_error("cannot write " + target_[k].string() + ": rename from " + stage_[k].string() + ": " + ec.message());
+        }
+    }
+
+   private:
+    fs::path target_[2], stage_[2];
+};
+
+}  // namespace
 
 int cmd_ensemble(const EnsembleArgs& a) {
     if (a.threads > 0) omp_set_num_threads(a.threads);
@@ -72,7 +107,11 @@ int cmd_ensemble(const EnsembleArgs& a) {
     json inputs = {{"config", to_json(cfg)}, {"parameters_Pa", params}, {"cov", cov}, {"source", source},
                    {"measurements", meas.name},
                    {"measurements_path", a.measurements.empty() ? cfg.measurements : a.measurements}, {"command", a.command}, {"program_version", STALK_VERSION}};
-    write_ensemble_h5(fs::path(a.out) / "ensemble.h5", r, inputs.dump());
+    // Both files are written in full (each fsync'ed) under staging names first and then renamed into
+    // place one right after the other, so an error, a crash or a signal while they are written leaves
+    // the previous pair as it was (and no staging file: StagedPair removes them).
+    StagedPair staged(fs::path(a.out) / "ensemble.h5", fs::path(a.out) / "ensemble.json");
+    write_ensemble_h5(staged.first_stage(), r, inputs.dump());
     json scalars = json::object();
     for (const TestEnsemble* t : r.enabled()) {
         json s = json::object();
@@ -83,7 +122,8 @@ int cmd_ensemble(const EnsembleArgs& a) {
     const json j = {{"schema_version", "stalk-ensemble/1"}, {"inputs", inputs}, {"seeds", r.seeds},
                     {"members", o.members}, {"base_seed", o.base_seed}, {"mpi_ranks", r.mpi_ranks},
                     {"wall_seconds", seconds}, {"scalars", scalars}, {"scatter_test", to_json(sc)}};
-    write_file_atomically(fs::path(a.out) / "ensemble.json", [&](std::ostream& os) { os << j.dump(2) << '\n'; });
+    write_file_atomically(staged.second_stage(), [&](std::ostream& os) { os << j.dump(2) << '\n'; });
+    staged.commit();
     std::printf("ensemble: %d members in %.1f s -> %s/ensemble.h5, ensemble.json\n", o.members, seconds, a.out.c_str());
     if (sc.has_cutting)
         std::printf("  cutting work %.3g +- %.3g J (model seed sd) against %.3g +- %.3g J measured: F = %.3g, p = %.3g -> %s\n",

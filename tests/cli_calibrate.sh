@@ -88,6 +88,8 @@ PY
 # ensemble at the calibrated parameters, its report, and the plot data against the HDF5 file
 "$stalk" ensemble --from "$out/c/results.json" --config "$cfg" --measurements "$meas" --members 4 --out "$out/e" --threads 1 -q > "$out/log4"
 test -s "$out/e/ensemble.h5" && test -s "$out/e/ensemble.json" || fail "ensemble outputs missing"
+stray=$(ls -A "$out/e" | grep -E '\.(new|tmp)\.' || true)
+[ -z "$stray" ] || fail "ensemble left staging files: $stray"
 "$stalk" report --in "$out/e" -q
 test -s "$out/e/plots/band_bending.png" || fail "band plot missing"
 h5dump -m '%.17g' -d /bending/mean -y -w 0 "$out/e/ensemble.h5" > "$out/mean.txt"
