@@ -1,5 +1,6 @@
 #include "core/simulation.h"
 
+#include "core/critical_step.h"
 #include "core/particle_kernel.h"
 #include "core/validation.h"
 
@@ -81,7 +82,26 @@ TimeStepEstimate Simulation::estimate_time_step() const {
     auto limit = [](double lam, double d) {
         return lam > 0 ? (std::sqrt(d * d + 4.0 * lam) - d) / lam : double(INFINITY);
     };
-    for (std::size_t p = 0; p < n; ++p) est.bonds = std::min({est.bonds, limit(lam_t[p], d_t[p]), limit(lam_r[p], d_r[p])});
+    bool damped = false;
+    for (std::size_t p = 0; p < n; ++p) {
+        est.bonds = std::min({est.bonds, limit(lam_t[p], d_t[p]), limit(lam_r[p], d_r[p])});
+        damped = damped || d_t[p] > 0 || d_r[p] > 0;
+    }
+    est.bonds_bound = est.bonds;
+    if (damped) {
+        // The per-particle bound adds each particle's largest stiffness and largest damping as if they were
+        // one motion: with the shear and rotational dashpots several times too small a step (8.8x below
+        // undamped for the cutting specimen at damping 0.7, where one mode at zeta 0.7 loses 1.9x). The
+        // limit of the linearised network itself (critical_step.h), less a margin for the Lanczos estimate's
+        // approach from below (kDampedStepMargin), and never above the undamped bound: a damped run takes at
+        // most the undamped run's step, and an undamped run's step is untouched.
+        double undamped = INFINITY;
+        for (std::size_t p = 0; p < n; ++p) undamped = std::min({undamped, limit(lam_t[p], 0.0), limit(lam_r[p], 0.0)});
+        const DampedStepEstimate d = damped_bond_critical_step(state, bonds);
+        est.damped_iterations = d.iterations;
+        if (std::isfinite(d.dt) && d.dt > 0)
+            est.bonds = std::min(undamped, std::max(est.bonds, d.dt / (1.0 + kDampedStepMargin)));
+    }
     if (any_contacts()) {
         const ContactMaterial& m = options.particle_material;
         const double G = m.youngs_modulus / (2.0 * (1.0 + m.poisson));

@@ -39,9 +39,19 @@ struct SimulationBlowUp : std::runtime_error {
     using std::runtime_error::runtime_error;
 };
 
+/// Margin of the damped critical step below the Lanczos estimate (critical_step.h): the
+/// subspace's largest eigenvalue is at most the whole space's, so its step lies at or
+/// above the true limit (measured against the dense eigenvalues in test_critical_step).
+constexpr double kDampedStepMargin = 0.02;
+
 /// Stability estimate of the explicit scheme.
 struct TimeStepEstimate {
-    double bonds = INFINITY;     ///< [s] 2/omega_max from a Gershgorin bound on the bond stiffness (mass-scaled), reduced by viscous bond damping
+    /// [s] 2/omega_max from a Gershgorin bound on the bond stiffness (mass-scaled); with viscous bond
+    /// damping the limit of the linearised network (critical_step.h) less kDampedStepMargin, at least
+    /// bonds_bound and at most the undamped bound
+    double bonds = INFINITY;
+    double bonds_bound = INFINITY;  ///< [s] the per-particle bound alone (stiffness and damping per particle)
+    int damped_iterations = 0;      ///< operator applications of the damped limit (0: no damping)
     double contacts = INFINITY;  ///< [s] Rayleigh time step of the contact material (INFINITY without contacts)
     double critical() const { return bonds < contacts ? bonds : contacts; }
 };

@@ -135,8 +135,10 @@ TEST_CASE("bond damping: the critical step accounts for the dashpots, so heavily
         // and not needlessly small (every damped run pays for it): the estimate bounds all of the pair's
         // modes, whose highest (the spheres' rotations against each other, damped through the shear
         // dashpot's lever arm) lies above the axial one, so it is a fraction of the axial limit: measured
-        // 0.59 at zeta 0.3 and 0.38 at zeta 1; at least 0.3 (a step halved by mistake would fail)
-        CHECK(pair.estimate_time_step().bonds >= 0.3 * exact);
+        // 0.85 at zeta 0.3 and 0.65 at zeta 1 with the network's own limit (critical_step.h; the per-particle
+        // bound alone gave 0.59 and 0.38); at least 0.5 (a step halved by mistake would fail)
+        CHECK(pair.estimate_time_step().bonds >= 0.5 * exact);
+        CHECK(pair.estimate_time_step().bonds_bound <= pair.estimate_time_step().bonds);
     }
     // a damped chain at 0.95 of the estimate loses energy (the dashpots only remove it); with the undamped
     // estimate, 0.95 x 2/w exceeds the damped limit (the example study's bond damping 0.3 blew up at step

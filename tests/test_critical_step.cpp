@@ -1,0 +1,157 @@
+// The damped critical time step (core/critical_step.h) against the dense eigenvalues of the same
+// linearised network, the leapfrog's stability on either side of that limit, and an engine run at 0.95 of
+// the estimate that only loses energy.
+#include "core/critical_step.h"
+#include "core/lab.h"
+#include "core/simulation.h"
+#include "core/specimen.h"
+
+#include <catch2/catch.hpp>
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <vector>
+
+using namespace stalk;
+
+namespace {
+
+/// A short ring18 specimen (4 sections, 72 spheres) with bond damping ratio zeta.
+Simulation damped_specimen(double zeta) {
+    SpecimenSpec spec;
+    spec.length = 0.009;
+    spec.mass *= spec.length / 0.1239;
+    MaterialSpec m;
+    m.bond.damping_ratio = zeta;
+    Simulation sim;
+    build_specimen(spec, m.bond, m.strength, 1, sim);
+    sim.options.contacts = false;
+    return sim;
+}
+
+struct Dense {
+    Eigen::MatrixXd K, C;
+};
+
+/// The operator assembled column by column on unit vectors (symmetric parts).
+Dense assemble(const Simulation& sim) {
+    const std::size_t m = 6 * sim.state.size();
+    Dense d{Eigen::MatrixXd::Zero(m, m), Eigen::MatrixXd::Zero(m, m)};
+    std::vector<double> u(m, 0.0), y, z;
+    for (std::size_t k = 0; k < m; ++k) {
+        u[k] = 1.0;
+        damped_bond_operator(sim.state, sim.bonds, u, y, z);
+        for (std::size_t r = 0; r < m; ++r) {
+            d.K(r, k) = y[r];
+            d.C(r, k) = z[r];
+        }
+        u[k] = 0.0;
+    }
+    return d;
+}
+
+double lambda_max(const Dense& d, double dt) {
+    const Eigen::MatrixXd A = dt * dt * d.K + 2 * dt * d.C;
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (A + A.transpose()), Eigen::EigenvaluesOnly);
+    return es.eigenvalues().maxCoeff();
+}
+
+/// The largest dt with lambda_max(dt^2 K + 2 dt C) <= 4, by bisection on the whole space's eigenvalues
+/// (lambda_max grows with dt).
+double dense_limit(const Dense& d, double hi) {
+    double lo = 0;
+    while (lambda_max(d, hi) < 4) hi *= 2;
+    for (int k = 0; k < 60; ++k) {
+        const double mid = 0.5 * (lo + hi);
+        (lambda_max(d, mid) < 4 ? lo : hi) = mid;
+    }
+    return lo;
+}
+
+/// The largest (kinetic + strain) / initial energy over `steps` steps at time step dt, started from
+/// alternating velocities and spins (every mode, the highest strongest).
+double worst_energy_ratio(double zeta, double dt, int steps) {
+    Simulation sim = damped_specimen(zeta);
+    for (std::size_t p = 0; p < sim.state.size(); ++p) {
+        const double sgn = p % 2 ? 1.0 : -1.0;
+        sim.state.v[p] = sgn * Vec3(0.01, -0.007, 0.005);
+        sim.state.w[p] = sgn * Vec3(3.0, 5.0, -4.0);
+    }
+    sim.options.time_step = dt;
+    sim.initialize();
+    const double e0 = sim.update_energy().initial;
+    double worst = 0;
+    for (int k = 0; k < steps; ++k) {
+        sim.step();
+        if (k % 50 == 49) {
+            const EnergyAccount e = sim.update_energy();
+            const double r = (e.kinetic + e.bond_strain) / e0;
+            worst = std::isfinite(r) ? std::max(worst, r) : INFINITY;
+            if (!std::isfinite(worst) || worst > 1e6) break;
+        }
+    }
+    return worst;
+}
+
+}  // namespace
+
+TEST_CASE("damped critical step: the operator is symmetric and matches the dense limit", "[critical_step]") {
+    for (double zeta : {0.1, 0.7, 2.0}) {
+        Simulation sim = damped_specimen(zeta);
+        const Dense d = assemble(sim);
+        // K and C of a linear elastic network with dashpots on relative velocities are symmetric; the
+        // columns come from central differences (K: ~1e-10 relative round-off) and from the linear dashpots
+        const double ks = (d.K - d.K.transpose()).cwiseAbs().maxCoeff() / d.K.cwiseAbs().maxCoeff();
+        const double cs = (d.C - d.C.transpose()).cwiseAbs().maxCoeff() / d.C.cwiseAbs().maxCoeff();
+        INFO("zeta " << zeta << ": asymmetry K " << ks << ", C " << cs);
+        CHECK(ks < 1e-6);
+        CHECK(cs < 1e-9);
+        const TimeStepEstimate est = sim.estimate_time_step();
+        const double exact = dense_limit(d, est.bonds_bound);
+        const DampedStepEstimate it = damped_bond_critical_step(sim.state, sim.bonds);
+        INFO("per-particle bound " << est.bonds_bound << " s, iteration " << it.dt << " s (" << it.iterations
+                                   << " iterations), dense " << exact << " s, estimate " << est.bonds << " s");
+        // the per-particle bound is safe (a rigorous bound), and far below the limit with damping
+        CHECK(est.bonds_bound <= exact);
+        // a Krylov subspace's largest eigenvalue is at most the whole space's: the iteration's step is at or
+        // above the limit (1e-9: the bisections' resolution), and close to it (measured: to 4e-5 relative;
+        // 1e-3 is half the margin the engine takes off it)
+        CHECK(it.dt >= exact * (1 - 1e-9));
+        CHECK(it.dt <= exact * (1 + 1e-3));
+        // the engine's step: at most the limit, and within 2 margins of it unless capped at the undamped bound
+        const double undamped = damped_specimen(0.0).estimate_time_step().bonds;
+        CHECK(est.bonds <= exact);
+        CHECK(est.bonds <= undamped);
+        CHECK(est.bonds >= std::min(exact / (1 + 2 * kDampedStepMargin), undamped));
+        if (zeta == 0.7) {
+            // the limit is the leapfrog's: with the dashpot at the lagged velocity, v' = v - dt M^-1 (K x + C v),
+            // x' = x + dt v', the amplification matrix's spectral radius is <= 1 below it and > 1 above
+            const Eigen::Index m = d.K.rows();
+            auto radius = [&](double dt) {
+                const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(m, m);
+                const Eigen::MatrixXd Vx = -dt * d.K, Vv = I - dt * d.C;  // mass-scaled coordinates
+                Eigen::MatrixXd T(2 * m, 2 * m);
+                T << I + dt * Vx, dt * Vv, Vx, Vv;
+                return Eigen::EigenSolver<Eigen::MatrixXd>(T, false).eigenvalues().cwiseAbs().maxCoeff();
+            };
+            const double r_below = radius(0.99 * exact), r_above = radius(1.02 * exact);
+            INFO("spectral radius at 0.99 and 1.02 of the limit: " << r_below << ", " << r_above);
+            // (the free specimen's six rigid-body modes are a Jordan block at 1, which a dense eigensolver
+            // returns as 1 +- sqrt(machine epsilon): measured 1 + 4e-9)
+            CHECK(r_below <= 1 + 1e-6);
+            CHECK(r_above > 1 + 1e-3);
+        }
+    }
+}
+
+TEST_CASE("damped critical step: a damped specimen at 0.95 of the estimate only loses energy", "[critical_step]") {
+    for (double zeta : {0.7, 2.0}) {
+        const Simulation sim = damped_specimen(zeta);
+        const double dt = sim.estimate_time_step().bonds;
+        const double below = worst_energy_ratio(zeta, 0.95 * dt, 6000);
+        INFO("zeta " << zeta << ": dt " << dt << " s; worst energy ratio at 0.95 dt " << below);
+        // the dashpots only take energy out: (kinetic + strain) never exceeds the initial energy
+        CHECK(below <= 1.0 + 1e-6);
+    }
+}
