@@ -14,6 +14,14 @@
 
 namespace stalk::testing {
 
+/// The default specimen cut to `length` [m] (its mass in proportion: the same apparent density).
+inline SpecimenSpec short_specimen(double length) {
+    SpecimenSpec spec;
+    spec.mass *= length / spec.length;
+    spec.length = length;
+    return spec;
+}
+
 /// Particles whose top (bottom) is within 1e-9 m of the highest (lowest) z, restricted to sections in [s0, s1].
 inline std::vector<std::uint32_t> extreme(const Simulation& sim, bool top, int s0, int s1) {
     double zx = top ? -INFINITY : INFINITY;

@@ -5,6 +5,7 @@
 #include "core/lab.h"
 #include "core/simulation.h"
 #include "core/specimen.h"
+#include "specimen_fixtures.h"
 
 #include <catch2/catch.hpp>
 
@@ -19,9 +20,7 @@ namespace {
 
 /// A short ring18 specimen (4 sections, 72 spheres) with bond damping ratio zeta.
 Simulation damped_specimen(double zeta) {
-    SpecimenSpec spec;
-    spec.length = 0.009;
-    spec.mass *= spec.length / 0.1239;
+    const SpecimenSpec spec = testing::short_specimen(0.009);
     MaterialSpec m;
     m.bond.damping_ratio = zeta;
     Simulation sim;

@@ -17,9 +17,7 @@ using namespace stalk;
 namespace {
 
 SpecimenSpec small_specimen(double ratio) {
-    SpecimenSpec spec;
-    spec.length = 0.040;
-    spec.mass *= spec.length / 0.1239;
+    SpecimenSpec spec = testing::short_specimen(0.040);
     spec.pith_modulus_ratio = ratio;
     return spec;
 }

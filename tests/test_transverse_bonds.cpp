@@ -26,9 +26,7 @@ using namespace stalk;
 namespace {
 
 SpecimenSpec small_specimen(double modulus_ratio, double strength_ratio) {
-    SpecimenSpec spec;
-    spec.length = 0.040;
-    spec.mass *= spec.length / 0.1239;
+    SpecimenSpec spec = testing::short_specimen(0.040);
     spec.transverse_modulus_ratio = modulus_ratio;
     spec.transverse_strength_ratio = strength_ratio;
     return spec;
