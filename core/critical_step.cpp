@@ -116,11 +116,12 @@ void damped_bond_operator(const ParticleState& s, const BondSet& bonds, const st
     apply_operator(s, bonds, loads_at_rest(s, bonds), u, y, z);
 }
 
-DampedStepEstimate damped_bond_critical_step(const ParticleState& s, const BondSet& bonds, int krylov_size,
-                                             double tolerance) {
+DampedStepEstimate damped_bond_critical_step(const ParticleState& s, const BondSet& bonds, double viscous,
+                                             double local, int krylov_size, double tolerance) {
+    const double g = 1.0 + local;  // Cundall damping makes the bond loads of the highest mode (1 + alpha) x
     DampedStepEstimate est;
     est.dt = INFINITY;
-    if (bonds.intact_count() == 0) return est;
+    if (bonds.intact_count() == 0 || !(viscous >= 0) || !(local >= 0)) return est;
     const std::size_t n = s.size(), m = 6 * n;
     // a fixed start with every degree of freedom in it and neighbours out of phase (the high modes): a
     // hashed sign pattern, the same on every run
@@ -176,12 +177,20 @@ DampedStepEstimate damped_bond_critical_step(const ParticleState& s, const BondS
             }
         Kq = 0.5 * (Kq + Kq.transpose()).eval();
         Cq = 0.5 * (Cq + Cq.transpose()).eval();
+        // the step's operator: (1 + alpha)(t^2 K~ + 2 t C~) + 2 t eta I (the basis is orthonormal: eta I stays
+        // eta I in it)
+        const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(k, k);
         auto top = [&](double t) {
-            Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(t * t * Kq + 2.0 * t * Cq);
+            Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(g * (t * t * Kq + 2.0 * t * Cq) + 2.0 * t * viscous * I);
             return es;
         };
-        const double kmax_eig = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Kq, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
-        const double cmax_eig = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Cq, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
+        const double kmax_eig = g * Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Kq, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff();
+        const double cmax_eig =
+            g * Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(Cq, Eigen::EigenvaluesOnly).eigenvalues().maxCoeff() + viscous;
+        if (!std::isfinite(kmax_eig) || !std::isfinite(cmax_eig)) {
+            est.dt = INFINITY;  // a load that is not finite: no estimate (the caller keeps its bound)
+            return est;
+        }
         if (!(kmax_eig > 0) && !(cmax_eig > 0)) return est;  // no stiffness or damping on the free degrees of freedom
         // bracket: lambda_max(dt) <= dt^2 kmax + 2 dt cmax, so lo (the scalar limit of those) is safe; hi: the
         // undamped limit of the subspace (damping only lowers it)

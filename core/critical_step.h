@@ -41,8 +41,15 @@ struct DampedStepEstimate {
 /// at zeta 0.7 against the dense fixed point (0.840775 us): 20 vectors, 4 rounds, +0.023 % (0.1 s); 40 vectors
 /// +0.0017 %. (Power iteration, tried first, crept up on the spectrum's dense top cluster: +0.57 % after 90
 /// iterations there, +1.85 % on a 72-sphere specimen at zeta 0.1.)
-DampedStepEstimate damped_bond_critical_step(const ParticleState& s, const BondSet& bonds, int krylov_size = 20,
-                                             double tolerance = 1e-4);
+///
+/// `viscous` (eta [1/s], SimulationOptions::viscous_damping) adds 2 dt eta to every eigenvalue. `local`
+/// (alpha, SimulationOptions::local_damping): Cundall damping -alpha |F| sign(v_old) is not a dashpot; on the
+/// highest mode, whose velocity before the step has the sign of its displacement, it points along F and makes
+/// the bond loads (1 + alpha) F, so the condition becomes lambda_max((1 + alpha)(dt^2 K + 2 dt C) + 2 dt eta M) <= 4
+/// (measured with the engine on the default specimen at bond damping 0.3 and alpha 0.7: stable at 1.0 us,
+/// blown up at 1.1 us, where the network without alpha allows 1.67 us).
+DampedStepEstimate damped_bond_critical_step(const ParticleState& s, const BondSet& bonds, double viscous = 0,
+                                             double local = 0, int krylov_size = 20, double tolerance = 1e-4);
 
 /// y = M^-1/2 K M^-1/2 u and z = M^-1/2 C M^-1/2 u for u in mass-scaled coordinates (6 per particle:
 /// translation, then rotation; fixed degrees of freedom are zero in and out): the operator the iteration

@@ -92,15 +92,19 @@ TimeStepEstimate Simulation::estimate_time_step() const {
         // The per-particle bound adds each particle's largest stiffness and largest damping as if they were
         // one motion: with the shear and rotational dashpots several times too small a step (8.8x below
         // undamped for the cutting specimen at damping 0.7, where one mode at zeta 0.7 loses 1.9x). The
-        // limit of the linearised network itself (critical_step.h), less a margin for the Lanczos estimate's
-        // approach from below (kDampedStepMargin), and never above the undamped bound: a damped run takes at
-        // most the undamped run's step, and an undamped run's step is untouched.
+        // limit of the linearised network itself (critical_step.h), with the viscous and the local (Cundall)
+        // damping of the options, less a margin for the Lanczos estimate's approach from above
+        // (kDampedStepMargin), and never above the undamped bound: a damped run takes at most the undamped
+        // run's step, and an undamped run's step is untouched (that one leaves the local damping out: see
+        // the README, "What does not work yet").
         double undamped = INFINITY;
         for (std::size_t p = 0; p < n; ++p) undamped = std::min({undamped, limit(lam_t[p], 0.0), limit(lam_r[p], 0.0)});
-        const DampedStepEstimate d = damped_bond_critical_step(state, bonds);
+        // (the Lanczos step is at or above the true limit: it is not raised to the per-particle bound, which
+        // is rigorous only for equal m / I)
+        const DampedStepEstimate d =
+            damped_bond_critical_step(state, bonds, options.viscous_damping, options.local_damping);
         est.damped_iterations = d.iterations;
-        if (std::isfinite(d.dt) && d.dt > 0)
-            est.bonds = std::min(undamped, std::max(est.bonds, d.dt / (1.0 + kDampedStepMargin)));
+        if (std::isfinite(d.dt) && d.dt > 0) est.bonds = std::min(undamped, d.dt / (1.0 + kDampedStepMargin));
     }
     if (any_contacts()) {
         const ContactMaterial& m = options.particle_material;
@@ -111,6 +115,13 @@ TimeStepEstimate Simulation::estimate_time_step() const {
         }
     }
     return est;
+}
+
+void Simulation::set_time_step_unchecked(double dt) {
+    if (!(dt > 0) || !std::isfinite(dt))
+        throw std::invalid_argument("Simulation::set_time_step_unchecked: dt must be > 0 and finite (got " +
+                                    format_value(dt) + ")");
+    dt_ = dt;
 }
 
 void Simulation::initialize() {

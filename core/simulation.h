@@ -47,8 +47,8 @@ constexpr double kDampedStepMargin = 0.02;
 /// Stability estimate of the explicit scheme.
 struct TimeStepEstimate {
     /// [s] 2/omega_max from a Gershgorin bound on the bond stiffness (mass-scaled); with viscous bond
-    /// damping the limit of the linearised network (critical_step.h) less kDampedStepMargin, at least
-    /// bonds_bound and at most the undamped bound
+    /// damping the limit of the linearised network with the options' viscous and local damping
+    /// (critical_step.h) less kDampedStepMargin, at most the undamped bound
     double bonds = INFINITY;
     double bonds_bound = INFINITY;  ///< [s] the per-particle bound alone (stiffness and damping per particle)
     int damped_iterations = 0;      ///< operator applications of the damped limit (0: no damping)
@@ -83,6 +83,9 @@ class Simulation {
 
     double time() const { return time_; }
     double dt() const { return dt_; }
+    /// Set the time step after initialize() without the stability check (stability studies and their tests:
+    /// a step above the critical one is taken as given, and the run may blow up). dt > 0 and finite.
+    void set_time_step_unchecked(double dt);
     std::size_t steps() const { return steps_; }
     std::size_t initially_broken() const { return initially_broken_; }
     const EnergyAccount& energy() const { return energy_; }

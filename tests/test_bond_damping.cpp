@@ -138,7 +138,6 @@ TEST_CASE("bond damping: the critical step accounts for the dashpots, so heavily
         // 0.85 at zeta 0.3 and 0.65 at zeta 1 with the network's own limit (critical_step.h; the per-particle
         // bound alone gave 0.59 and 0.38); at least 0.5 (a step halved by mistake would fail)
         CHECK(pair.estimate_time_step().bonds >= 0.5 * exact);
-        CHECK(pair.estimate_time_step().bonds_bound <= pair.estimate_time_step().bonds);
     }
     // a damped chain at 0.95 of the estimate loses energy (the dashpots only remove it); with the undamped
     // estimate, 0.95 x 2/w exceeds the damped limit (the example study's bond damping 0.3 blew up at step

@@ -1,6 +1,7 @@
 // The damped critical time step (core/critical_step.h) against the dense eigenvalues of the same
-// linearised network, the leapfrog's stability on either side of that limit, and an engine run at 0.95 of
-// the estimate that only loses energy.
+// linearised network, the leapfrog's amplification matrix on either side of that limit, and the engine
+// itself run on either side of it (with local and viscous damping, and on a rigidly rotated specimen, so
+// that orientations other than the identity are exercised).
 #include "core/critical_step.h"
 #include "core/lab.h"
 #include "core/simulation.h"
@@ -18,14 +19,25 @@ using namespace stalk;
 
 namespace {
 
-/// A short ring18 specimen (4 sections, 72 spheres) with bond damping ratio zeta.
-Simulation damped_specimen(double zeta) {
+/// A short ring18 specimen (4 sections, 72 spheres) with bond damping ratio zeta, local damping alpha and
+/// viscous damping eta [1/s]; `rotated`: turned rigidly about an oblique axis (positions and orientations;
+/// the bonds' frames are fixed in the bodies, so they stay unstrained).
+Simulation damped_specimen(double zeta, double alpha = 0, double eta = 0, bool rotated = false) {
     const SpecimenSpec spec = testing::short_specimen(0.009);
     MaterialSpec m;
     m.bond.damping_ratio = zeta;
     Simulation sim;
     build_specimen(spec, m.bond, m.strength, 1, sim);
     sim.options.contacts = false;
+    sim.options.local_damping = alpha;
+    sim.options.viscous_damping = eta;
+    if (rotated) {
+        const Quat r(Eigen::AngleAxisd(1.1, Vec3(0.3, -0.5, 0.8).normalized()));
+        for (std::size_t p = 0; p < sim.state.size(); ++p) {
+            sim.state.x[p] = r * sim.state.x[p];
+            sim.state.q[p] = r * sim.state.q[p];
+        }
+    }
     return sim;
 }
 
@@ -50,45 +62,52 @@ Dense assemble(const Simulation& sim) {
     return d;
 }
 
-double lambda_max(const Dense& d, double dt) {
-    const Eigen::MatrixXd A = dt * dt * d.K + 2 * dt * d.C;
+/// Largest eigenvalue of the step's operator (1 + alpha)(dt^2 K + 2 dt C) + 2 dt eta (mass-scaled).
+double lambda_max(const Dense& d, double dt, double alpha = 0, double eta = 0) {
+    const Eigen::MatrixXd A = (1 + alpha) * (dt * dt * d.K + 2 * dt * d.C) +
+                              2 * dt * eta * Eigen::MatrixXd::Identity(d.K.rows(), d.K.rows());
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (A + A.transpose()), Eigen::EigenvaluesOnly);
     return es.eigenvalues().maxCoeff();
 }
 
-/// The largest dt with lambda_max(dt^2 K + 2 dt C) <= 4, by bisection on the whole space's eigenvalues
-/// (lambda_max grows with dt).
-double dense_limit(const Dense& d, double hi) {
+/// The largest dt with lambda_max <= 4, by bisection on the whole space's eigenvalues (lambda_max grows
+/// with dt).
+double dense_limit(const Dense& d, double hi, double alpha = 0, double eta = 0) {
     double lo = 0;
-    while (lambda_max(d, hi) < 4) hi *= 2;
+    while (lambda_max(d, hi, alpha, eta) < 4) hi *= 2;
     for (int k = 0; k < 60; ++k) {
         const double mid = 0.5 * (lo + hi);
-        (lambda_max(d, mid) < 4 ? lo : hi) = mid;
+        (lambda_max(d, mid, alpha, eta) < 4 ? lo : hi) = mid;
     }
     return lo;
 }
 
-/// The largest (kinetic + strain) / initial energy over `steps` steps at time step dt, started from
-/// alternating velocities and spins (every mode, the highest strongest).
-double worst_energy_ratio(double zeta, double dt, int steps) {
-    Simulation sim = damped_specimen(zeta);
+/// The engine run at time step dt (unchecked) for `steps` steps from alternating velocities and spins
+/// (every mode, the highest strongest): the largest (kinetic + strain) / initial energy, INFINITY once it
+/// blew up (the engine's own runaway check, or a ratio above 1e6).
+double worst_energy_ratio(double zeta, double alpha, double eta, bool rotated, double dt, int steps) {
+    Simulation sim = damped_specimen(zeta, alpha, eta, rotated);
     for (std::size_t p = 0; p < sim.state.size(); ++p) {
         const double sgn = p % 2 ? 1.0 : -1.0;
         sim.state.v[p] = sgn * Vec3(0.01, -0.007, 0.005);
         sim.state.w[p] = sgn * Vec3(3.0, 5.0, -4.0);
     }
-    sim.options.time_step = dt;
     sim.initialize();
+    sim.set_time_step_unchecked(dt);
     const double e0 = sim.update_energy().initial;
     double worst = 0;
-    for (int k = 0; k < steps; ++k) {
-        sim.step();
-        if (k % 50 == 49) {
-            const EnergyAccount e = sim.update_energy();
-            const double r = (e.kinetic + e.bond_strain) / e0;
-            worst = std::isfinite(r) ? std::max(worst, r) : INFINITY;
-            if (!std::isfinite(worst) || worst > 1e6) break;
+    try {
+        for (int k = 0; k < steps; ++k) {
+            sim.step();
+            if (k % 50 == 49) {
+                const EnergyAccount e = sim.update_energy();
+                const double r = (e.kinetic + e.bond_strain) / e0;
+                worst = std::isfinite(r) ? std::max(worst, r) : INFINITY;
+                if (!(worst <= 1e6)) return INFINITY;
+            }
         }
+    } catch (const SimulationBlowUp&) {
+        return INFINITY;
     }
     return worst;
 }
@@ -115,7 +134,7 @@ TEST_CASE("damped critical step: the operator is symmetric and matches the dense
         CHECK(est.bonds_bound <= exact);
         // a Krylov subspace's largest eigenvalue is at most the whole space's: the iteration's step is at or
         // above the limit (1e-9: the bisections' resolution), and close to it (measured: to 4e-5 relative;
-        // 1e-3 is half the margin the engine takes off it)
+        // 1e-3 is a twentieth of the margin the engine takes off it)
         CHECK(it.dt >= exact * (1 - 1e-9));
         CHECK(it.dt <= exact * (1 + 1e-3));
         // the engine's step: at most the limit, and within 2 margins of it unless capped at the undamped bound
@@ -144,13 +163,37 @@ TEST_CASE("damped critical step: the operator is symmetric and matches the dense
     }
 }
 
-TEST_CASE("damped critical step: a damped specimen at 0.95 of the estimate only loses energy", "[critical_step]") {
-    for (double zeta : {0.7, 2.0}) {
-        const Simulation sim = damped_specimen(zeta);
-        const double dt = sim.estimate_time_step().bonds;
-        const double below = worst_energy_ratio(zeta, 0.95 * dt, 6000);
-        INFO("zeta " << zeta << ": dt " << dt << " s; worst energy ratio at 0.95 dt " << below);
-        // the dashpots only take energy out: (kinetic + strain) never exceeds the initial energy
+TEST_CASE("damped critical step: with local and viscous damping, and on a rotated specimen", "[critical_step]") {
+    struct Case {
+        double zeta, alpha, eta;
+        bool rotated;
+    };
+    // eta 3e5 1/s: 2 dt eta about 0.5 at the limit, a visible share of the operator
+    for (const Case c : {Case{0.7, 0.0, 0.0, false}, Case{0.3, 0.7, 0.0, false}, Case{0.7, 0.0, 3e5, false},
+                         Case{0.7, 0.0, 0.0, true}}) {
+        const Simulation sim = damped_specimen(c.zeta, c.alpha, c.eta, c.rotated);
+        const Dense d = assemble(sim);
+        const double exact = dense_limit(d, sim.estimate_time_step().bonds_bound, c.alpha, c.eta);
+        const DampedStepEstimate it = damped_bond_critical_step(sim.state, sim.bonds, c.eta, c.alpha);
+        const double est = sim.estimate_time_step().bonds;
+        INFO("zeta " << c.zeta << ", alpha " << c.alpha << ", eta " << c.eta << (c.rotated ? ", rotated" : "")
+                     << ": dense " << exact << " s, iteration " << it.dt << " s, engine estimate " << est << " s");
+        CHECK(it.dt >= exact * (1 - 1e-9));
+        CHECK(it.dt <= exact * (1 + 1e-3));
+        CHECK(est <= exact);
+        if (c.rotated) {
+            // a rigid rotation changes nothing: the dense limit of the specimen as built (1e-8: the central
+            // differences' round-off, ~1e-10 of the loads; measured equal to the printed 6 digits)
+            const Simulation built = damped_specimen(c.zeta);
+            CHECK(exact == Approx(dense_limit(assemble(built), built.estimate_time_step().bonds_bound)).epsilon(1e-8));
+        }
+        // the engine itself, excited in every mode: at 0.98 of the dense limit it only loses energy (the
+        // dashpots and the local damping only take energy out); at 1.05 of it the highest mode grows until
+        // the runaway check stops it (measured within 1000-2000 steps)
+        const double below = worst_energy_ratio(c.zeta, c.alpha, c.eta, c.rotated, 0.98 * exact, 4000);
+        const double above = worst_energy_ratio(c.zeta, c.alpha, c.eta, c.rotated, 1.05 * exact, 4000);
+        INFO("worst energy ratio at 0.98 of the limit " << below << ", at 1.05 " << above);
         CHECK(below <= 1.0 + 1e-6);
+        CHECK(!std::isfinite(above));
     }
 }
