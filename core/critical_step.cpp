@@ -63,10 +63,6 @@ double dot(const std::vector<double>& a, const std::vector<double>& b) {
     return s;
 }
 
-}  // namespace
-
-namespace {
-
 void apply_operator(const ParticleState& s, const BondSet& bonds, const std::vector<double>& f0,
                     const std::vector<double>& u, std::vector<double>& y, std::vector<double>& z) {
     const std::size_t n = s.size(), m = 6 * n;

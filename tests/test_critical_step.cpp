@@ -179,7 +179,7 @@ TEST_CASE("damped critical step: with local and viscous damping, and on a rotate
         INFO("zeta " << c.zeta << ", alpha " << c.alpha << ", eta " << c.eta << (c.rotated ? ", rotated" : "")
                      << ": dense " << exact << " s, iteration " << it.dt << " s, engine estimate " << est << " s");
         CHECK(it.dt >= exact * (1 - 1e-9));
-        CHECK(it.dt <= exact * (1 + 1e-3));
+        CHECK(it.dt <= exact * (1 + 1e-3));  // measured: at most 5e-4 (the rotated case; the others 2e-5)
         CHECK(est <= exact);
         if (c.rotated) {
             // a rigid rotation changes nothing: the dense limit of the specimen as built (1e-8: the central
