@@ -63,53 +63,60 @@ double dot(const std::vector<double>& a, const std::vector<double>& b) {
     return s;
 }
 
-void apply_operator(const ParticleState& s, const BondSet& bonds, const std::vector<double>& f0,
-                    const std::vector<double>& u, std::vector<double>& y, std::vector<double>& z) {
-    const std::size_t n = s.size(), m = 6 * n;
-    // physical displacement (and velocity) direction: M^-1/2 u, fixed degrees of freedom left out
-    std::vector<double> du(m, 0.0);
-    double max_t = 0, max_r = 0, r_min = INFINITY;
+/// What the operator keeps fixed: the mass scaling of each degree of freedom (1/sqrt(m) for the translations,
+/// 1/sqrt(I) for the rotations, 0 for a fixed one), the smallest radius and the bonds' loads at rest.
+struct OperatorData {
+    std::vector<double> scale, f0;
+    double r_min = INFINITY;
+};
+
+OperatorData operator_data(const ParticleState& s, const BondSet& bonds) {
+    const std::size_t n = s.size();
+    OperatorData d;
+    d.scale.assign(6 * n, 0.0);
     for (std::size_t p = 0; p < n; ++p) {
-        r_min = std::min(r_min, s.radius[p]);
-        for (int k = 0; k < 6; ++k) {
-            if (!free_dof(s.dof[p], k)) continue;
-            const double w = k < 3 ? 1.0 / std::sqrt(s.mass[p]) : 1.0 / std::sqrt(s.inertia[p]);
-            du[6 * p + k] = w * u[6 * p + k];
-            (k < 3 ? max_t : max_r) = std::max(k < 3 ? max_t : max_r, std::abs(du[6 * p + k]));
-        }
+        d.r_min = std::min(d.r_min, s.radius[p]);
+        for (int k = 0; k < 6; ++k)
+            if (free_dof(s.dof[p], k)) d.scale[6 * p + k] = k < 3 ? 1.0 / std::sqrt(s.mass[p]) : 1.0 / std::sqrt(s.inertia[p]);
+    }
+    const std::vector<double> zero(6 * n, 0.0);
+    d.f0.resize(6 * n);
+    bond_loads(s, bonds, zero, 0.0, nullptr, d.f0);
+    return d;
+}
+
+void apply_operator(const ParticleState& s, const BondSet& bonds, const OperatorData& d, const std::vector<double>& u,
+                    std::vector<double>& y, std::vector<double>& z) {
+    const std::size_t m = d.scale.size();
+    // physical displacement (and velocity) direction: M^-1/2 u, fixed degrees of freedom left out
+    std::vector<double> du(m);
+    double max_t = 0, max_r = 0;
+    for (std::size_t r = 0; r < m; ++r) {
+        du[r] = d.scale[r] * u[r];
+        (r % 6 < 3 ? max_t : max_r) = std::max(r % 6 < 3 ? max_t : max_r, std::abs(du[r]));
     }
     y.assign(m, 0.0);
     z.assign(m, 0.0);
     if (max_t == 0 && max_r == 0) return;
     // displacements of at most 1e-6 of the smallest radius and rotations of at most 1e-6 rad: the central
     // difference's O(eps^2) error is ~1e-12 relative, the round-off of the bond's relative position ~1e-10
-    const double eps = 1e-6 * std::min(max_t > 0 ? r_min / max_t : INFINITY, max_r > 0 ? 1.0 / max_r : INFINITY);
+    const double eps = 1e-6 * std::min(max_t > 0 ? d.r_min / max_t : INFINITY, max_r > 0 ? 1.0 / max_r : INFINITY);
     std::vector<double> fp(m), fm(m), fv(m);
     bond_loads(s, bonds, du, eps, nullptr, fp);
     bond_loads(s, bonds, du, -eps, nullptr, fm);
     bond_loads(s, bonds, du, 0.0, &du, fv);  // the dashpots are linear in the velocities
-    for (std::size_t p = 0; p < n; ++p)
-        for (int k = 0; k < 6; ++k) {
-            if (!free_dof(s.dof[p], k)) continue;
-            const std::size_t r = 6 * p + k;
-            const double w = k < 3 ? 1.0 / std::sqrt(s.mass[p]) : 1.0 / std::sqrt(s.inertia[p]);
-            y[r] = -w * (fp[r] - fm[r]) / (2 * eps);  // K du = -dF/d(eps)
-            z[r] = -w * (fv[r] - f0[r]);              // C du = -(F(v = du) - F(v = 0))
-        }
-}
-
-/// The loads of the bonds at the state itself, at rest.
-std::vector<double> loads_at_rest(const ParticleState& s, const BondSet& bonds) {
-    std::vector<double> zero(6 * s.size(), 0.0), f0(6 * s.size());
-    bond_loads(s, bonds, zero, 0.0, nullptr, f0);
-    return f0;
+    for (std::size_t r = 0; r < m; ++r) {
+        if (d.scale[r] == 0) continue;
+        y[r] = -d.scale[r] * (fp[r] - fm[r]) / (2 * eps);  // K du = -dF/d(eps)
+        z[r] = -d.scale[r] * (fv[r] - d.f0[r]);            // C du = -(F(v = du) - F(v = 0))
+    }
 }
 
 }  // namespace
 
 void damped_bond_operator(const ParticleState& s, const BondSet& bonds, const std::vector<double>& u,
                           std::vector<double>& y, std::vector<double>& z) {
-    apply_operator(s, bonds, loads_at_rest(s, bonds), u, y, z);
+    apply_operator(s, bonds, operator_data(s, bonds), u, y, z);
 }
 
 DampedStepEstimate damped_bond_critical_step(const ParticleState& s, const BondSet& bonds, double viscous,
@@ -128,12 +135,13 @@ DampedStepEstimate damped_bond_critical_step(const ParticleState& s, const BondS
         h *= 0xBF58476D1CE4E5B9ull;
         h ^= h >> 29;
         u[r] = (r / 6 % 2 ? 1.0 : -1.0) * (0.5 + static_cast<double>(h >> 11) * 0x1.0p-53);
-        if (!free_dof(s.dof[r / 6], static_cast<int>(r % 6))) u[r] = 0;
     }
+    const OperatorData od = operator_data(s, bonds);
+    for (std::size_t r = 0; r < m; ++r)
+        if (od.scale[r] == 0) u[r] = 0;
     double norm = std::sqrt(dot(u, u));
     if (norm == 0) return est;
     for (double& v : u) v /= norm;
-    const std::vector<double> f0 = loads_at_rest(s, bonds);
     const int kmax = std::max(2, std::min<int>(krylov_size, static_cast<int>(m)));
     std::vector<std::vector<double>> Q, Y, Z;  // orthonormal basis, K~ q and C~ q of each
     double dt = 0;
@@ -147,7 +155,7 @@ DampedStepEstimate damped_bond_critical_step(const ParticleState& s, const BondS
             Q.push_back(q);
             Y.emplace_back();
             Z.emplace_back();
-            apply_operator(s, bonds, f0, q, Y.back(), Z.back());
+            apply_operator(s, bonds, od, q, Y.back(), Z.back());
             ++est.iterations;
             const double ka = dt > 0 ? dt * dt : 1.0, kc = dt > 0 ? 2.0 * dt : 1.0;
             for (std::size_t r = 0; r < m; ++r) w[r] = ka * Y.back()[r] + kc * Z.back()[r];

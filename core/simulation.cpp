@@ -83,8 +83,10 @@ TimeStepEstimate Simulation::estimate_time_step() const {
         return lam > 0 ? (std::sqrt(d * d + 4.0 * lam) - d) / lam : double(INFINITY);
     };
     bool damped = false;
+    double undamped = INFINITY;
     for (std::size_t p = 0; p < n; ++p) {
         est.bonds = std::min({est.bonds, limit(lam_t[p], d_t[p]), limit(lam_r[p], d_r[p])});
+        undamped = std::min({undamped, limit(lam_t[p], 0.0), limit(lam_r[p], 0.0)});
         damped = damped || d_t[p] > 0 || d_r[p] > 0;
     }
     est.bonds_bound = est.bonds;
@@ -97,8 +99,6 @@ TimeStepEstimate Simulation::estimate_time_step() const {
         // (kDampedStepMargin), and never above the undamped bound: a damped run takes at most the undamped
         // run's step, and an undamped run's step is untouched (that one leaves the local damping out: see
         // the README, "What does not work yet").
-        double undamped = INFINITY;
-        for (std::size_t p = 0; p < n; ++p) undamped = std::min({undamped, limit(lam_t[p], 0.0), limit(lam_r[p], 0.0)});
         // (the Lanczos step is at or above the true limit: it is not raised to the per-particle bound, which
         // is rigorous only for equal m / I)
         const DampedStepEstimate d =
