@@ -60,9 +60,10 @@ struct BendingProtocol {
     double gravity = 0;
     /// Fraction of the critical time step during the bending test, in (0, 1], instead of
     /// simulation.time_step_fraction (an explicit simulation.time_step still wins). At 0.45 instead
-    /// of 0.3 the 32-seed mean peak at 0.125 m/s moves by 0.4 % (README: convergence study); the
-    /// larger step pays for the slower anvil.
-    double time_step_fraction = 0.45;
+    /// of 0.3 of the estimate without local damping the 32-seed mean peak at 0.125 m/s moves by 0.4 %
+    /// (README: convergence study); the larger step pays for the slower anvil. Since the estimate takes
+    /// the local damping 0.7 in (1/sqrt(1.7) of the one before) the same step is 0.59 of it (+0.6 %).
+    double time_step_fraction = 0.59;
 };
 
 struct CompressionProtocol {
@@ -110,8 +111,10 @@ void validate(const CuttingProtocol& p, double diameter);
 /// Options of a run that do not change the physics of the test.
 struct RunOptions {
     /// time step fraction, damping, blow-up check (particle_material is set from MaterialSpec).
-    /// Defaults: time_step_fraction 0.3, local_damping 0.7 (Cundall's quasi-static value, used by the
-    /// press tests only; the cutting test has its own damping fields, 0 by default).
+    /// Defaults: time_step_fraction 0.39, local_damping 0.7 (Cundall's quasi-static value, used by the
+    /// press tests only; the cutting test has its own damping fields, 0 by default). 0.39 of the
+    /// estimate with the local damping in it is the step the convergence study chose as 0.3 of the
+    /// estimate without it (-0.3 %).
     SimulationOptions simulation;
     std::filesystem::path vtk_dir;      ///< write a VTK series here when not empty
     std::size_t vtk_frames = 50;        ///< number of VTK frames over the run

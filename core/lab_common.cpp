@@ -33,7 +33,7 @@ void validate(const MaterialSpec& m) {
 }
 
 RunOptions::RunOptions() {
-    simulation.time_step_fraction = 0.3;
+    simulation.time_step_fraction = 0.39;
     // Cundall local damping, the usual quasi-static DEM choice (0.7 is the value of Cundall's and
     // PFC's quasi-static practice): it removes the elastic ringing that a constant-speed anvil
     // excites, so the press tests are quasi-static at 0.25-0.5 m/s (README: convergence study). It

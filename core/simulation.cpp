@@ -82,11 +82,18 @@ TimeStepEstimate Simulation::estimate_time_step() const {
     auto limit = [](double lam, double d) {
         return lam > 0 ? (std::sqrt(d * d + 4.0 * lam) - d) / lam : double(INFINITY);
     };
+    // The options' damping of the particles: Cundall local damping -alpha |F| sign(v_old) acts on the
+    // highest mode, whose velocity before the step has the sign of its displacement, along F and makes the
+    // loads (1 + alpha) F (critical_step.h; measured on the default specimen without bond damping at alpha
+    // 0.7: stable at 2.5 us, blown up at 2.9 us, where the bound without alpha was 3.08 us); mass-
+    // proportional viscous damping eta adds eta to every mode's damping rate. Per mode:
+    // (1 + alpha)(lam dt^2 + 2 d dt) + 2 eta dt <= 4.
+    const double g = 1.0 + options.local_damping, eta = options.viscous_damping;
     bool damped = false;
     double undamped = INFINITY;
     for (std::size_t p = 0; p < n; ++p) {
-        est.bonds = std::min({est.bonds, limit(lam_t[p], d_t[p]), limit(lam_r[p], d_r[p])});
-        undamped = std::min({undamped, limit(lam_t[p], 0.0), limit(lam_r[p], 0.0)});
+        est.bonds = std::min({est.bonds, limit(g * lam_t[p], g * d_t[p] + eta), limit(g * lam_r[p], g * d_r[p] + eta)});
+        undamped = std::min({undamped, limit(g * lam_t[p], eta), limit(g * lam_r[p], eta)});
         damped = damped || d_t[p] > 0 || d_r[p] > 0;
     }
     est.bonds_bound = est.bonds;
@@ -96,9 +103,8 @@ TimeStepEstimate Simulation::estimate_time_step() const {
         // undamped for the cutting specimen at damping 0.7, where one mode at zeta 0.7 loses 1.9x). The
         // limit of the linearised network itself (critical_step.h), with the viscous and the local (Cundall)
         // damping of the options, less a margin for the Lanczos estimate's approach from above
-        // (kDampedStepMargin), and never above the undamped bound: a damped run takes at most the undamped
-        // run's step, and an undamped run's step is untouched (that one leaves the local damping out: see
-        // the README, "What does not work yet").
+        // (kDampedStepMargin), and never above the bound without bond dashpots (the per-particle one, with
+        // the options' damping): a damped run takes at most the undamped run's step.
         // (the Lanczos step is at or above the true limit: it is not raised to the per-particle bound, which
         // is rigorous only for equal m / I)
         const DampedStepEstimate d =

@@ -46,11 +46,13 @@ constexpr double kDampedStepMargin = 0.02;
 
 /// Stability estimate of the explicit scheme.
 struct TimeStepEstimate {
-    /// [s] 2/omega_max from a Gershgorin bound on the bond stiffness (mass-scaled); with viscous bond
-    /// damping the limit of the linearised network with the options' viscous and local damping
-    /// (critical_step.h) less kDampedStepMargin, at most the undamped bound
+    /// [s] from a Gershgorin bound on the bond stiffness (mass-scaled), per particle: the largest dt with
+    /// (1 + alpha) lam dt^2 + 2 eta dt <= 4 (2/omega_max without the options' local damping alpha and
+    /// viscous damping eta); with viscous bond damping the limit of the linearised network with the
+    /// options' viscous and local damping (critical_step.h) less kDampedStepMargin, at most the bound
+    /// without bond dashpots
     double bonds = INFINITY;
-    double bonds_bound = INFINITY;  ///< [s] the per-particle bound alone (stiffness and damping per particle)
+    double bonds_bound = INFINITY;  ///< [s] the per-particle bound alone (stiffness and all damping per particle)
     int damped_iterations = 0;      ///< operator applications of the damped limit (0: no damping)
     double contacts = INFINITY;  ///< [s] Rayleigh time step of the contact material (INFINITY without contacts)
     double critical() const { return bonds < contacts ? bonds : contacts; }

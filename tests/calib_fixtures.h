@@ -20,10 +20,11 @@ inline LabSetup small_lab() {
     // is now 0.15 (convergence study), under which S_C drifts to +67 % along the valley at J = 0.03.
     // This fixture tests the calibration pipeline, not the cut's time-step convergence.
     lab.cutting.time_step_fraction = 0.3;
-    // Likewise the bending step: these fixtures were tuned with the press tests at 0.3 (the bending
-    // default became 0.45 with the slower anvil of session 5; at 0.45 the two-effect diagnosis on this
-    // small lab found compliance but not the pith, see the README).
-    lab.bending.time_step_fraction = 0.3;
+    // Likewise the bending step: these fixtures were tuned with the press tests at 0.3 of the estimate
+    // without local damping (the bending default became 0.45 of it with the slower anvil of session 5;
+    // at 0.45 the two-effect diagnosis on this small lab found compliance but not the pith, see the
+    // README); since session 17 the estimate takes the local damping 0.7 in, and 0.39 of it is that step.
+    lab.bending.time_step_fraction = 0.39;
     return lab;
 }
 

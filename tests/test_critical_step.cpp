@@ -197,3 +197,42 @@ TEST_CASE("damped critical step: with local and viscous damping, and on a rotate
         CHECK(!std::isfinite(above));
     }
 }
+
+TEST_CASE("critical step without bond damping: the options' local and viscous damping are in the bound",
+          "[critical_step]") {
+    // Without bond dashpots the engine takes the per-particle (Gershgorin) bound; before session 17 it left
+    // the options' damping out, and a run at alpha 0.7 with fraction 1 blew up (the default specimen: stable
+    // at 2.5 us, blown up at 2.9 us, bound 3.08 us). Now: (1 + alpha) lam dt^2 + 2 eta dt <= 4 per particle.
+    struct Case {
+        double alpha, eta;
+    };
+    for (const Case c : {Case{0.7, 0.0}, Case{0.0, 3e5}, Case{0.7, 3e5}}) {
+        const Simulation sim = damped_specimen(0.0, c.alpha, c.eta);
+        const Dense d = assemble(sim);
+        const double est = sim.estimate_time_step().bonds;
+        const double exact = dense_limit(d, est, c.alpha, c.eta);
+        const double plain = damped_specimen(0.0).estimate_time_step().bonds;  // no damping at all
+        const DampedStepEstimate it = damped_bond_critical_step(sim.state, sim.bonds, c.eta, c.alpha);
+        INFO("alpha " << c.alpha << ", eta " << c.eta << ": dense " << exact << " s, engine estimate " << est
+                      << " s, without damping " << plain << " s, iteration " << it.dt << " s");
+        // the bound is rigorous (Gershgorin on the mass-scaled stiffness; for equal neighbour masses, as here)
+        CHECK(est <= exact);
+        // and not idle: the specimen's stiffest rows are nearly balanced (measured: 0.81-0.85 of the limit)
+        CHECK(est >= 0.6 * exact);
+        // the damping lowers it as one mode's condition says: by exactly 1/sqrt(1.7) for alpha 0.7 alone
+        if (c.eta == 0) CHECK(est == Approx(plain / std::sqrt(1 + c.alpha)).epsilon(1e-12));
+        CHECK(est < plain);
+        // the Lanczos iteration (which the engine uses only with bond dashpots) finds the same limit
+        CHECK(it.dt >= exact * (1 - 1e-9));
+        CHECK(it.dt <= exact * (1 + 1e-3));
+        // the engine, excited in every mode, at its own estimate (fraction 1): it only loses energy; at 1.05 of
+        // the dense limit the highest mode grows (a stable damped run only loses energy; measured within the
+        // 4000 steps: blown up at alpha 0.7 alone, 1.1e4 and 3.5e2 times the initial energy with eta, whose
+        // damping slows the growth)
+        const double at_estimate = worst_energy_ratio(0.0, c.alpha, c.eta, false, est, 4000);
+        const double above = worst_energy_ratio(0.0, c.alpha, c.eta, false, 1.05 * exact, 4000);
+        INFO("worst energy ratio at the estimate " << at_estimate << ", at 1.05 of the limit " << above);
+        CHECK(at_estimate <= 1.0 + 1e-6);
+        CHECK(above > 10.0);
+    }
+}
