@@ -132,7 +132,7 @@ void print_summary(const Diagnosis& d) {
     else if (d.options.polish)
         std::printf("(the polish was refused: it raised the geometric mean of the errors %.4g -> %.4g, more than %.3g x; "
                     "error before = the calibrated model)\n",
-                    d.calibrated.geometric_error(), d.polished.geometric_error(), d.options.polish_tolerance);
+                    d.calibrated.geometric_error("", &d.polished), d.polished.geometric_error("", &d.calibrated), d.options.polish_tolerance);
     for (std::size_t k = 0; k < d.rounds.size(); ++k)
         if (!d.rounds[k].chosen_look_alikes.empty())
             std::printf("round %d%s: %s\n", d.rounds[k].round, d.rounds[k].attempt > 1 ? (", attempt " + std::to_string(d.rounds[k].attempt)).c_str() : "",

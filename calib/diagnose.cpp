@@ -181,6 +181,22 @@ struct Context {
                 for (double v : loo) ss += (v - lm) * (v - lm);
                 e.error_se = std::sqrt(static_cast<double>(ns - 1) / static_cast<double>(ns) * ss);
             }
+            {
+                // the error of the noise alone (TestError::noise_error): the expected mean square of r is
+                // the mean of Sigma_ii
+                double vs = 0, peak = 0;
+                for (std::size_t i : idx) {
+                    vs += sigma(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(i));
+                    peak = std::max(peak, std::abs(ym(static_cast<Eigen::Index>(i))));
+                }
+                const double rms = std::sqrt(vs / static_cast<double>(idx.size()));
+                if (t == "cutting") {
+                    const double sd = rows.measured_sd[idx[0]];
+                    e.noise_error = rms / (sd > 0 ? sd : std::max(peak, 1e-300));
+                } else {
+                    e.noise_error = rms / std::max(peak, 1e-300);
+                }
+            }
             // chi2 of the block
             const Eigen::Index m = static_cast<Eigen::Index>(idx.size());
             Eigen::MatrixXd B(m, m);
@@ -435,8 +451,8 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
             current = d.polished;
         else
             ctx.say("  polish refused: chi2 " + fmt(d.calibrated.chi2) + " -> " + fmt(d.polished.chi2) +
-                    " but the error (geometric mean over tests) rises " + fmt(d.calibrated.geometric_error()) + " -> " +
-                    fmt(d.polished.geometric_error()) + ", more than polish_tolerance " + fmt(opt.polish_tolerance) +
+                    " but the error (geometric mean over tests) rises " + fmt(d.calibrated.geometric_error("", &d.polished)) + " -> " +
+                    fmt(d.polished.geometric_error("", &d.calibrated)) + ", more than polish_tolerance " + fmt(opt.polish_tolerance) +
                     " x; the base model is the calibrated one");
     }
     d.initial = current;
@@ -578,10 +594,18 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
             }
             judge_round(ctx, R, top.effect, !from.effects.empty(), d.holdout_seeds);
             const FitState& ref = R.reference();
+            {
+                // each test's error at both ends (which test a refit trades against which is then in the log)
+                std::string per_test;
+                for (std::size_t t = 0; t < ref.errors.size() && t < R.after.errors.size(); ++t)
+                    per_test += (per_test.empty() ? "" : ", ") + ref.errors[t].test + " " + fmt(ref.errors[t].error) +
+                                " -> " + fmt(R.after.errors[t].error) + " (noise " + fmt(R.after.errors[t].noise_error, 2) + ")";
+                ctx.say("    per-test errors " + per_test);
+            }
             ctx.say("  " + top.effect + " = " + fmt(R.after.gamma.back()) + " +- " + fmt(R.after.gamma_se.back()) + " " +
                     info.unit + ", chi2 " + fmt(ref.chi2) + " -> " + fmt(R.after.chi2) + ", dBIC " + fmt(R.delta_bic) +
-                    ", error (geometric mean over " + info.acts_on + ") " + fmt(ref.geometric_error(info.acts_on)) +
-                    " -> " + fmt(R.after.geometric_error(info.acts_on)) +
+                    ", error (geometric mean over " + info.acts_on + ") " + fmt(ref.geometric_error(info.acts_on, &R.after)) +
+                    " -> " + fmt(R.after.geometric_error(info.acts_on, &ref)) +
                     (R.confirmed              ? " (confirmed)"
                      : !R.error_improved      ? (R.error_gain < 0 ? " (not confirmed: the error rises)"
                                                                   : " (not confirmed: the error falls by " + fmt(R.error_gain) +

@@ -175,6 +175,11 @@ struct TestError {
     std::string test;
     double error = 0;     ///< NRMSE (curves) or |mean - measured|/sd (cutting)
     double error_se = 0;  ///< jackknife standard error over the common seeds
+    /// The error the noise alone gives (same metric): curves sqrt(mean Sigma_ii over the test's rows) / peak,
+    /// cutting sqrt(Sigma_ii) / measured sd, with Sigma the seed-plus-measurement covariance chi2 is whitened
+    /// by. The confirmation rule counts an error at no less than this: within the noise "closer" is no gain
+    /// and "further" no loss.
+    double noise_error = 0;
     double chi2 = 0;      ///< with this test's block of Sigma
     int points = 0;
 };
@@ -193,13 +198,18 @@ struct FitState {
     std::vector<TestError> errors;
     std::vector<ResidualStats> residual_stats;  ///< per test, pointwise-whitened (sigma = sqrt(Sigma_ii))
     double total_error() const;                 ///< RMS of the per-test errors
-    /// Geometric mean of the per-test errors (each at least its standard error) over the tests named in
+    /// Geometric mean of the per-test errors (each at least error_floor) over the tests named in
     /// `acts_on` (a list such as EffectInfo::acts_on; empty = all): the confirmation rule's measure.
-    double geometric_error(const std::string& acts_on = "") const;
+    /// `paired`: the state this one is compared with, whose floors count too (the same floor at both ends).
+    double geometric_error(const std::string& acts_on = "", const FitState* paired = nullptr) const;
+    /// The level below which test t's error is not resolved: the larger of its jackknife se and its noise
+    /// floor, and of the paired state's for the same test.
+    double error_floor(std::size_t t, const FitState* paired = nullptr) const;
     /// Standard error of ln geometric_error(acts_on) from the per-test jackknife errors, tests taken as
-    /// independent: sqrt(sum (se_i / e_i)^2) / n, e_i counted at no less than se_i (0 without seeds to
-    /// jackknife). Unpaired: with common seeds the gain of a refit is less noisy than this.
-    double log_error_se(const std::string& acts_on = "") const;
+    /// independent: sqrt(sum (se_i / e_i)^2) / n, a term counted at its floor (error_floor, with `paired`)
+    /// adding 0 (0 without seeds to jackknife). Unpaired in the seeds: with common seeds the gain of a
+    /// refit is less noisy than this.
+    double log_error_se(const std::string& acts_on = "", const FitState* paired = nullptr) const;
 };
 
 struct CandidateScore {

@@ -42,7 +42,7 @@ nlohmann::json state_json(const FitState& s, const std::vector<std::string>& the
         eff.push_back({{"effect", s.effects[j]}, {"gamma", s.gamma[j]}, {"gamma_se", s.gamma_se[j]}, {"unit", effect_info(s.effects[j]).unit}});
     nlohmann::json errs = nlohmann::json::object();
     for (const TestError& e : s.errors)
-        errs[e.test] = {{"error", e.error}, {"error_se", e.error_se}, {"chi2", e.chi2}, {"points", e.points},
+        errs[e.test] = {{"error", e.error}, {"error_se", e.error_se}, {"noise_error", e.noise_error}, {"chi2", e.chi2}, {"points", e.points},
                         {"metric", e.test == "cutting" ? "|mean - measured| / measured sd" : "NRMSE of the seed-mean curve"}};
     nlohmann::json res = nlohmann::json::object();
     for (const ResidualStats& r : s.residual_stats) {
@@ -133,8 +133,9 @@ nlohmann::json to_json(const Diagnosis& d) {
     if (d.options.polish)
         polish = {{"accepted", d.polish_accepted},
                   {"chi2", d.polished.chi2},
-                  {"geometric_error", d.polished.geometric_error()},
-                  {"calibrated_geometric_error", d.calibrated.geometric_error()},
+                  // paired: each test's floor common to the two (FitState::geometric_error)
+                  {"geometric_error", d.polished.geometric_error("", &d.calibrated)},
+                  {"calibrated_geometric_error", d.calibrated.geometric_error("", &d.polished)},
                   {"state", state_json(d.polished, names)}};
     return {{"options", to_json(d.options)},
             {"polish", polish},

@@ -271,7 +271,16 @@ std::string look_alike_note(const std::string& chosen, const std::vector<std::pa
 }
 
 bool keep_polish(const FitState& calibrated, const FitState& polished, double tolerance) {
-    return polished.geometric_error() <= tolerance * calibrated.geometric_error();
+    return polished.geometric_error("", &calibrated) <= tolerance * calibrated.geometric_error("", &polished);
+}
+
+double FitState::error_floor(std::size_t t, const FitState* paired) const {
+    const TestError& e = errors[t];
+    double f = std::max(e.error_se, e.noise_error);
+    if (paired)
+        for (const TestError& o : paired->errors)
+            if (o.test == e.test) f = std::max({f, o.error_se, o.noise_error});
+    return f;
 }
 
 double FitState::total_error() const {
@@ -280,14 +289,19 @@ double FitState::total_error() const {
     return errors.empty() ? 0.0 : std::sqrt(s / static_cast<double>(errors.size()));
 }
 
-double FitState::geometric_error(const std::string& acts_on) const {
+double FitState::geometric_error(const std::string& acts_on, const FitState* paired) const {
     double s = 0;
     int n = 0;
-    // an error counts at no less than its own standard error: below it, "closer" is seed noise (a
-    // cutting z of 0.01 would otherwise veto any later refit)
-    for (const TestError& e : errors)
-        if (acts_on.empty() || acts_on.find(e.test) != std::string::npos) {
-            s += std::log(std::max({e.error, e.error_se, 1e-12}));
+    // an error counts at no less than its floor (error_floor: its standard error and the error the noise
+    // alone gives, at both states compared): below it, "closer" is noise (a cutting z of 0.01 would
+    // otherwise veto any later refit). Since session 17 the floor includes the noise error and is common
+    // to the two states compared: in the CI lab's two-effect case (compliance, then pith) a pith refit
+    // brought every test closer or inside its noise, chi2 269 -> 38 over 31 rows, and its geometric error
+    // still rose, because the cutting z (0.48 -> 0.10, noise error 0.57) counted at each state's own
+    // jackknife se, 0.55 before and 0.64 after.
+    for (std::size_t t = 0; t < errors.size(); ++t)
+        if (acts_on.empty() || acts_on.find(errors[t].test) != std::string::npos) {
+            s += std::log(std::max({errors[t].error, error_floor(t, paired), 1e-12}));
             ++n;
         }
     return n == 0 ? 0.0 : std::exp(s / n);
@@ -296,20 +310,23 @@ double FitState::geometric_error(const std::string& acts_on) const {
 const FitState& DiagnosisRound::reference() const {
     if (!base_refitted_run || !(base_refitted.chi2 < before.chi2)) return before;
     const std::string acts_on = chosen.empty() ? std::string() : effect_info(chosen).acts_on;
-    return base_refitted.geometric_error(acts_on) <= before.geometric_error(acts_on) ? base_refitted : before;
+    return base_refitted.geometric_error(acts_on, &before) <= before.geometric_error(acts_on, &base_refitted) ? base_refitted
+                                                                                                              : before;
 }
 
-double FitState::log_error_se(const std::string& acts_on) const {
+double FitState::log_error_se(const std::string& acts_on, const FitState* paired) const {
     double s = 0;
     int n = 0;
-    for (const TestError& e : errors)
+    for (std::size_t t = 0; t < errors.size(); ++t) {
+        const TestError& e = errors[t];
         if (acts_on.empty() || acts_on.find(e.test) != std::string::npos) {
-            // a term counted at its se (error <= se, see geometric_error) is ln se at both ends and
-            // hardly moves with the seeds: no noise of its own
-            const double rel = e.error > e.error_se ? e.error_se / e.error : 0.0;
+            // a term counted at its floor (see geometric_error) is the same constant at both ends: no
+            // noise of its own
+            const double rel = e.error > error_floor(t, paired) ? e.error_se / e.error : 0.0;
             s += rel * rel;
             ++n;
         }
+    }
     return n == 0 ? 0.0 : std::sqrt(s) / n;
 }
 
@@ -333,9 +350,13 @@ void confirm(DiagnosisRound& r, double alpha, double min_error_gain) {
     //
     // And it must fall by more than its seed noise (DiagnoseOptions::min_error_gain standard errors of
     // ln G): a gain of 0.1 % (session 14, bundled data, seating with a fallback) is no gain.
-    const double g_ref = ref.geometric_error(acts_on), g_after = r.after.geometric_error(acts_on);
+    const double g_ref = ref.geometric_error(acts_on, &r.after), g_after = r.after.geometric_error(acts_on, &ref);
     r.error_gain = g_ref > 0 && g_after > 0 ? std::log(g_ref / g_after) : 0.0;  // 0: no rows of those tests
-    r.error_gain_required = min_error_gain * ref.log_error_se(acts_on);
+    // (Session 17 tried the se of the gain itself, jackknifed paired over the common seeds: in the CI
+    // lab's two-effect case it came out 0.265 against the unpaired 0.093 - after a refit the seeds'
+    // brittle breakage takes other paths, so common seeds do not make the two states' errors move
+    // together - and it was not kept.)
+    r.error_gain_required = min_error_gain * ref.log_error_se(acts_on, &r.after);
     r.error_improved = r.error_gain >= r.error_gain_required;
     // The fitted size must be resolved: |gamma| / se beyond the normal quantile of alpha (one-sided when
     // only gamma > 0 is physical), the Wald form of the score test that chose it. A refit can lower BIC

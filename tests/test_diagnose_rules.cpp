@@ -244,3 +244,40 @@ TEST_CASE("an effect is confirmed only if its gain holds on the held-out seeds",
     CHECK(std::isnan(r.holdout_delta_bic));
     CHECK_FALSE(r.confirmed);
 }
+
+TEST_CASE("errors inside the noise count at a floor common to the two states compared", "[diagnose]") {
+    // TestError{test, error, jackknife se, noise error}: the noise error is the error the noise alone gives
+    FitState lone;
+    lone.errors = {TestError{"bending", 0.3, 0.01, 0.1}, TestError{"cutting", 0.1, 0.2, 0.57}};
+    CHECK(lone.geometric_error() == Approx(std::sqrt(0.3 * 0.57)).epsilon(1e-14));
+    CHECK(lone.error_floor(1) == 0.57);
+    // Numbers from the session-17 two-effect lab case (compliance found, then pith; rounded from its log,
+    // the compression se made smaller here): every test closer or inside its noise, chi2 269 -> 38. Each
+    // state's own floor would count the cutting z at 0.57 before and at the after-state's jackknife se
+    // 0.64 after: a rise.
+    DiagnosisRound r;
+    r.chosen = "pith";  // acts on all three tests
+    r.before.bic = 100;
+    r.before.errors = {TestError{"bending", 0.092, 0.01, 0.13}, TestError{"compression", 0.0706, 0.002, 0.048},
+                       TestError{"cutting", 0.48, 0.30, 0.57}};
+    r.after = r.before;
+    r.after.bic = 40;
+    r.after.errors = {TestError{"bending", 0.069, 0.01, 0.13}, TestError{"compression", 0.0654, 0.002, 0.048},
+                      TestError{"cutting", 0.10, 0.64, 0.57}};
+    const double unpaired = std::log(r.before.geometric_error() / r.after.geometric_error());
+    CHECK(unpaired == Approx(std::log(0.0706 / 0.0654 * 0.57 / 0.64) / 3).epsilon(1e-12));  // < 0: a "rise"
+    CHECK(unpaired < 0);
+    confirm(r, 0.05, 1.0);
+    // paired: bending at 0.13 and cutting at 0.64 at both ends; compression falls 0.0706 -> 0.0654
+    CHECK(r.error_gain == Approx(std::log(0.0706 / 0.0654) / 3).epsilon(1e-12));
+    // only the compression term has noise of its own: (0.002 / 0.0706) / 3
+    CHECK(r.error_gain_required == Approx(0.002 / 0.0706 / 3).epsilon(1e-12));
+    CHECK(r.error_improved);
+    CHECK(r.confirmed);
+    // and a test that leaves its noise counts in full: the cutting z to 1.41 (2.5 noise floors) vetoes it
+    r.after.errors[2] = TestError{"cutting", 1.41, 0.30, 0.57};
+    confirm(r, 0.05, 1.0);
+    CHECK(r.error_gain == Approx(std::log(0.0706 / 0.0654 * 0.57 / 1.41) / 3).epsilon(1e-12));
+    CHECK_FALSE(r.error_improved);
+    CHECK_FALSE(r.confirmed);
+}
