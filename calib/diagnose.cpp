@@ -607,7 +607,8 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
                     ", error (geometric mean over " + info.acts_on + ") " + fmt(ref.geometric_error(info.acts_on, &R.after)) +
                     " -> " + fmt(R.after.geometric_error(info.acts_on, &ref)) +
                     (R.confirmed              ? " (confirmed)"
-                     : !R.error_improved      ? (R.error_gain < 0 ? " (not confirmed: the error rises)"
+                     : !R.error_improved      ? (R.error_gain < 0    ? " (not confirmed: the error rises)"
+                                                 : R.error_gain == 0 ? " (not confirmed: every error is inside its noise at both ends)"
                                                                   : " (not confirmed: the error falls by " + fmt(R.error_gain) +
                                                                         " in ln, less than min_error_gain x its standard error, " +
                                                                         fmt(R.error_gain_required) + ")")

@@ -320,7 +320,8 @@ struct DiagnosisRound {
     bool holdout_passed = true;  ///< not run, or run and holdout_delta_bic < 0
     bool confirmed = false;    ///< against reference(): delta_bic < 0, error_improved, size_resolved and holdout_passed
     /// geometric_error over the chosen effect's tests falls by at least min_error_gain x the reference's
-    /// log_error_se (error_gain >= error_gain_required)
+    /// log_error_se (error_gain >= error_gain_required), and with min_error_gain > 0 falls at all
+    /// (error_gain > 0: not when every error is at its floor at both ends)
     bool error_improved = false;
     double error_gain = 0;           ///< ln(G_reference / G_after) over the chosen effect's tests
     double error_gain_required = 0;  ///< min_error_gain x reference().log_error_se

@@ -357,7 +357,11 @@ void confirm(DiagnosisRound& r, double alpha, double min_error_gain) {
     // brittle breakage takes other paths, so common seeds do not make the two states' errors move
     // together - and it was not kept.)
     r.error_gain_required = min_error_gain * ref.log_error_se(acts_on, &r.after);
-    r.error_improved = r.error_gain >= r.error_gain_required;
+    // With a minimum gain the error must also fall at all: when every error counted is at its floor at both
+    // states (inside its noise), the gain is exactly 0 and so is its se, and "0 >= 0" confirmed an effect on
+    // chi2 alone (session 17, the example study's bond damping case: a second round confirmed a 6 % softer
+    // ring at G 0.3275 -> 0.3275, every test inside its noise, and halved the bond damping found first).
+    r.error_improved = r.error_gain >= r.error_gain_required && (min_error_gain == 0 || r.error_gain > 0);
     // The fitted size must be resolved: |gamma| / se beyond the normal quantile of alpha (one-sided when
     // only gamma > 0 is physical), the Wald form of the score test that chose it. A refit can lower BIC
     // by fitting the fixed seed noise of the common seeds with a size it cannot resolve (session 6: a

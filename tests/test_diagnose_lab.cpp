@@ -85,6 +85,18 @@ void check_size(double g, double se, double truth) {
     CHECK(std::abs(g - truth) < std::max(3 * se, 0.3 * truth));
 }
 
+/// The one-effect proof: `effect` ranked first in round 1 (by score or profile), found first, and sized
+/// (check_size).
+void check_found_first(const Diagnosis& d, const std::string& effect, double truth) {
+    REQUIRE(!d.rounds.empty());
+    CHECK(d.rounds[0].candidates.front().effect == effect);
+    REQUIRE(!d.found.empty());
+    CHECK(d.found.front() == effect);
+    const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
+    INFO(effect << " " << g << " +- " << se << " (truth " << truth << ")");
+    check_size(g, se, truth);
+}
+
 double worst_curve_error(const FitState& s) {
     double e = 0;
     for (const TestError& t : s.errors)
@@ -98,14 +110,8 @@ TEST_CASE("hidden machine compliance is found, sized and removes at least half t
     const double truth = 5e-6;  // m/N: the 40 mm specimen's own compliance is about 7e-6 m/N
     const auto [d, log] = run(data_with({{"compliance", truth}}, 11));
     INFO(log);
-    REQUIRE(!d.rounds.empty());
-    CHECK(d.rounds[0].candidates.front().effect == "compliance");
-    REQUIRE(!d.found.empty());
-    CHECK(d.found.front() == "compliance");
+    check_found_first(d, "compliance", truth);
     CHECK(d.found.size() == 1);  // the second round (seating best, p_adj 0.03) is refused: its refit raises chi2
-    const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
-    INFO("compliance " << g << " +- " << se << " (truth " << truth << ")");
-    check_size(g, se, truth);
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
 
@@ -116,14 +122,8 @@ TEST_CASE("a hidden seating offset is ranked first by its profile, found, sized 
     const double truth = 6e-4;  // m
     const auto [d, log] = run(data_with({{"seating", truth}}, 14), 6, 1);
     INFO(log);
-    REQUIRE(!d.rounds.empty());
-    CHECK(d.rounds[0].candidates.front().effect == "seating");
+    check_found_first(d, "seating", truth);
     CHECK(d.rounds[0].candidates.front().profiled);
-    REQUIRE(!d.found.empty());
-    CHECK(d.found.front() == "seating");
-    const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
-    INFO("seating " << g << " +- " << se << " m (truth " << truth << ")");
-    check_size(g, se, truth);
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
 
@@ -134,13 +134,7 @@ TEST_CASE("hidden bond softening is found, sized and halves the error", "[diagno
     const double truth = 10.0;
     const auto [d, log] = run(data_with({{"softening", truth}}, 15), 6, 1);
     INFO(log);
-    REQUIRE(!d.rounds.empty());
-    CHECK(d.rounds[0].candidates.front().effect == "softening");
-    REQUIRE(!d.found.empty());
-    CHECK(d.found.front() == "softening");
-    const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
-    INFO("softening " << g << " +- " << se << " (truth " << truth << ")");
-    check_size(g, se, truth);
+    check_found_first(d, "softening", truth);
     CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
 }
 
@@ -155,13 +149,7 @@ TEST_CASE("hidden viscous bond damping is found, sized and halves the cutting wo
     const double truth = 1.0;
     const auto [d, log] = run(data_with({{"bond_damping", truth}}, 16), 4, 1);
     INFO(log);
-    REQUIRE(!d.rounds.empty());
-    CHECK(d.rounds[0].candidates.front().effect == "bond_damping");
-    REQUIRE(!d.found.empty());
-    CHECK(d.found.front() == "bond_damping");
-    const double g = d.final.gamma.front(), se = d.final.gamma_se.front();
-    INFO("bond damping " << g << " +- " << se << " (truth " << truth << ")");
-    check_size(g, se, truth);
+    check_found_first(d, "bond_damping", truth);
     auto cutting_error = [](const FitState& s) {
         for (const TestError& t : s.errors)
             if (t.test == "cutting") return t.error;

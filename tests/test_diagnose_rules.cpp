@@ -72,7 +72,8 @@ TEST_CASE("an effect is confirmed only when the error falls by more than its sta
     CHECK(r.confirmed);
     confirm(r, 0.05, 1.5);  // 1.2 se is not 1.5
     CHECK_FALSE(r.error_improved);
-    // without seeds to jackknife (se 0) the rule is "must not rise": an unchanged error passes
+    // without seeds to jackknife (se 0) the rule is "must fall": an unchanged error does not pass (since
+    // session 17; before, "must not rise" let it), any fall does; with min_error_gain 0 "must not rise"
     DiagnosisRound q;
     q.before.bic = 100;
     q.before.errors = {TestError{"bending", 0.3}};
@@ -80,6 +81,11 @@ TEST_CASE("an effect is confirmed only when the error falls by more than its sta
     q.after.bic = 90;
     confirm(q, 0.05, 1.0);
     CHECK(q.error_gain_required == 0.0);
+    CHECK_FALSE(q.error_improved);
+    confirm(q, 0.05, 0.0);
+    CHECK(q.error_improved);
+    q.after.errors[0].error = 0.299;
+    confirm(q, 0.05, 1.0);
     CHECK(q.error_improved);
 }
 
@@ -280,4 +286,33 @@ TEST_CASE("errors inside the noise count at a floor common to the two states com
     CHECK(r.error_gain == Approx(std::log(0.0706 / 0.0654 * 0.57 / 1.41) / 3).epsilon(1e-12));
     CHECK_FALSE(r.error_improved);
     CHECK_FALSE(r.confirmed);
+}
+
+TEST_CASE("an effect is not confirmed when every error is inside its noise at both ends", "[diagnose]") {
+    // The session-17 example study, hidden bond damping, round 2 (numbers rounded from its log): every test
+    // at its floor before and after (bending 0.11 -> 0.049 against a noise error of 0.11, compression 0.066
+    // -> 0.048 against 0.12, cutting z 1.3 -> 0.33 against 2.7): G unchanged, gain 0, and chi2 22.4 -> 11.3
+    // is all the evidence; it confirmed a 6 % softer ring before the rule asked for a gain above 0.
+    DiagnosisRound r;
+    r.chosen = "transverse_stiffness";
+    r.before.bic = 100;
+    // (the bending noise error printed as 0.11; G's equality there says it was at least 0.1106: 0.112 here)
+    r.before.errors = {TestError{"bending", 0.1106, 0.02, 0.112}, TestError{"compression", 0.0658, 0.01, 0.12},
+                       TestError{"cutting", 1.305, 0.5, 2.7}};
+    r.after = r.before;
+    r.after.bic = 82;
+    r.after.errors = {TestError{"bending", 0.0486, 0.02, 0.112}, TestError{"compression", 0.0475, 0.01, 0.12},
+                      TestError{"cutting", 0.3255, 0.5, 2.7}};
+    const std::string on = effect_info("transverse_stiffness").acts_on;
+    CHECK(r.before.geometric_error(on, &r.after) == Approx(r.after.geometric_error(on, &r.before)).epsilon(1e-15));
+    confirm(r, 0.05, 1.0);
+    CHECK(r.error_gain == 0.0);
+    CHECK(r.error_gain_required == 0.0);
+    CHECK_FALSE(r.error_improved);
+    CHECK_FALSE(r.confirmed);
+    // one test resolvably above its noise before (bending 0.25 against 0.112) and at it after: confirmed
+    r.before.errors[0].error = 0.25;
+    confirm(r, 0.05, 1.0);
+    CHECK(r.error_gain == Approx(std::log(0.25 / 0.112) / 3).epsilon(1e-12));
+    CHECK(r.error_improved);
 }
