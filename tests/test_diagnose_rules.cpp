@@ -6,6 +6,9 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
 
 using namespace stalk;
 
@@ -251,6 +254,21 @@ TEST_CASE("an effect is confirmed only if its gain holds on the held-out seeds",
     CHECK_FALSE(r.confirmed);
 }
 
+namespace {
+/// A round choosing `effect` between two states with the given BICs and per-test errors.
+DiagnosisRound round_between(const std::string& effect, double bic_before, std::vector<TestError> before,
+                             double bic_after, std::vector<TestError> after) {
+    DiagnosisRound r;
+    r.chosen = effect;
+    r.before.bic = bic_before;
+    r.before.errors = std::move(before);
+    r.after = r.before;
+    r.after.bic = bic_after;
+    r.after.errors = std::move(after);
+    return r;
+}
+}  // namespace
+
 TEST_CASE("errors inside the noise count at a floor common to the two states compared", "[diagnose]") {
     // TestError{test, error, jackknife se, noise error}: the noise error is the error the noise alone gives
     FitState lone;
@@ -261,15 +279,12 @@ TEST_CASE("errors inside the noise count at a floor common to the two states com
     // the compression se made smaller here): every test closer or inside its noise, chi2 269 -> 38. Each
     // state's own floor would count the cutting z at 0.57 before and at the after-state's jackknife se
     // 0.64 after: a rise.
-    DiagnosisRound r;
-    r.chosen = "pith";  // acts on all three tests
-    r.before.bic = 100;
-    r.before.errors = {TestError{"bending", 0.092, 0.01, 0.13}, TestError{"compression", 0.0706, 0.002, 0.048},
-                       TestError{"cutting", 0.48, 0.30, 0.57}};
-    r.after = r.before;
-    r.after.bic = 40;
-    r.after.errors = {TestError{"bending", 0.069, 0.01, 0.13}, TestError{"compression", 0.0654, 0.002, 0.048},
-                      TestError{"cutting", 0.10, 0.64, 0.57}};
+    // (the pith acts on all three tests)
+    DiagnosisRound r = round_between(
+        "pith", 100,
+        {TestError{"bending", 0.092, 0.01, 0.13}, TestError{"compression", 0.0706, 0.002, 0.048}, TestError{"cutting", 0.48, 0.30, 0.57}},
+        40,
+        {TestError{"bending", 0.069, 0.01, 0.13}, TestError{"compression", 0.0654, 0.002, 0.048}, TestError{"cutting", 0.10, 0.64, 0.57}});
     const double unpaired = std::log(r.before.geometric_error() / r.after.geometric_error());
     CHECK(unpaired == Approx(std::log(0.0706 / 0.0654 * 0.57 / 0.64) / 3).epsilon(1e-12));  // < 0: a "rise"
     CHECK(unpaired < 0);
@@ -293,16 +308,12 @@ TEST_CASE("an effect is not confirmed when every error is inside its noise at bo
     // at its floor before and after (bending 0.11 -> 0.049 against a noise error of 0.11, compression 0.066
     // -> 0.048 against 0.12, cutting z 1.3 -> 0.33 against 2.7): G unchanged, gain 0, and chi2 22.4 -> 11.3
     // is all the evidence; it confirmed a 6 % softer ring before the rule asked for a gain above 0.
-    DiagnosisRound r;
-    r.chosen = "transverse_stiffness";
-    r.before.bic = 100;
     // (the bending noise error printed as 0.11; G's equality there says it was at least 0.1106: 0.112 here)
-    r.before.errors = {TestError{"bending", 0.1106, 0.02, 0.112}, TestError{"compression", 0.0658, 0.01, 0.12},
-                       TestError{"cutting", 1.305, 0.5, 2.7}};
-    r.after = r.before;
-    r.after.bic = 82;
-    r.after.errors = {TestError{"bending", 0.0486, 0.02, 0.112}, TestError{"compression", 0.0475, 0.01, 0.12},
-                      TestError{"cutting", 0.3255, 0.5, 2.7}};
+    DiagnosisRound r = round_between(
+        "transverse_stiffness", 100,
+        {TestError{"bending", 0.1106, 0.02, 0.112}, TestError{"compression", 0.0658, 0.01, 0.12}, TestError{"cutting", 1.305, 0.5, 2.7}},
+        82,
+        {TestError{"bending", 0.0486, 0.02, 0.112}, TestError{"compression", 0.0475, 0.01, 0.12}, TestError{"cutting", 0.3255, 0.5, 2.7}});
     const std::string on = effect_info("transverse_stiffness").acts_on;
     CHECK(r.before.geometric_error(on, &r.after) == Approx(r.after.geometric_error(on, &r.before)).epsilon(1e-15));
     confirm(r, 0.05, 1.0);
