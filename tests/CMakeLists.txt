@@ -29,7 +29,7 @@ foreach(src ${TEST_SOURCES})
 endforeach()
 
 # test_diagnose_lab holds eight end-to-end diagnoses (about 12 min on one core in all, more than every other
-# test together): two ctest entries of four cases each (Catch test specs; a comma is OR) so that `ctest -j2` runs
+# test together): two ctest entries of five and three cases (Catch test specs; a comma is OR) so that `ctest -j2` runs
 # them side by side instead of leaving one core idle behind it.
 # (session 17: 256 s and 563 s with the bond damping case in the second; moved to the first)
 set(STALK_LAB_HALF_A
