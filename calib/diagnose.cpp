@@ -158,14 +158,20 @@ struct Context {
         for (const std::string t : {"bending", "compression", "cutting"}) {
             const std::vector<std::size_t> idx = rows.rows_of(t);
             if (idx.empty()) continue;
+            // the error's normaliser: the measured sd (cutting; |y_m| without one), the measured peak (curves)
+            double scale = 0;
+            if (t == "cutting") {
+                const double sd = rows.measured_sd[idx[0]];
+                scale = sd > 0 ? sd : std::abs(ym(idx[0]));
+            } else {
+                for (std::size_t i : idx) scale = std::max(scale, std::abs(ym(i)));
+            }
+            scale = std::max(scale, 1e-300);
             auto error_of = [&](const Eigen::VectorXd& m) {
-                if (t == "cutting") {
-                    const double sd = rows.measured_sd[idx[0]];
-                    return std::abs(m(idx[0]) - ym(idx[0])) / (sd > 0 ? sd : std::max(std::abs(ym(idx[0])), 1e-300));
-                }
-                double peak = 0, ss = 0;
-                for (std::size_t i : idx) peak = std::max(peak, std::abs(ym(i))), ss += (m(i) - ym(i)) * (m(i) - ym(i));
-                return std::sqrt(ss / static_cast<double>(idx.size())) / std::max(peak, 1e-300);
+                if (t == "cutting") return std::abs(m(idx[0]) - ym(idx[0])) / scale;
+                double ss = 0;
+                for (std::size_t i : idx) ss += (m(i) - ym(i)) * (m(i) - ym(i));
+                return std::sqrt(ss / static_cast<double>(idx.size())) / scale;
             };
             TestError e;
             e.test = t;
@@ -184,18 +190,9 @@ struct Context {
             {
                 // the error of the noise alone (TestError::noise_error): the expected mean square of r is
                 // the mean of Sigma_ii
-                double vs = 0, peak = 0;
-                for (std::size_t i : idx) {
-                    vs += sigma(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(i));
-                    peak = std::max(peak, std::abs(ym(static_cast<Eigen::Index>(i))));
-                }
-                const double rms = std::sqrt(vs / static_cast<double>(idx.size()));
-                if (t == "cutting") {
-                    const double sd = rows.measured_sd[idx[0]];
-                    e.noise_error = rms / (sd > 0 ? sd : std::max(peak, 1e-300));
-                } else {
-                    e.noise_error = rms / std::max(peak, 1e-300);
-                }
+                double vs = 0;
+                for (std::size_t i : idx) vs += sigma(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(i));
+                e.noise_error = std::sqrt(vs / static_cast<double>(idx.size())) / scale;
             }
             // chi2 of the block
             const Eigen::Index m = static_cast<Eigen::Index>(idx.size());
