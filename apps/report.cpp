@@ -51,6 +51,14 @@ std::string fmt_g(double v) {
 }
 
 
+/// A path in gnuplot's single quotes. (Built by append: `"'" + std::string&&` trips GCC 12's -Wrestrict
+/// false positive, GCC bug 105329.)
+std::string quoted(const fs::path& p) {
+    std::string q = "'";
+    q.append(p.string()).append("'");
+    return q;
+}
+
 json read_json(const fs::path& f) {
     std::ifstream in(f);
     if (!in) throw std::runtime_error("cannot read " + f.string());
@@ -134,6 +142,85 @@ Plot strength_distribution_plot(const fs::path& plots) {
     for (std::size_t c = 0; c < covs.size(); ++c)
         s << (c ? ", " : "") << "'" << (plots / "strength_distributions.dat").string() << "' u 1:" << c + 2 << " w steps lw 2 t 'CoV " << covs[c] << "'";
     return {"strength_distributions", "initial bond strengths, mean 500 MPa (seed paper, Figure 1)", s.str()};
+}
+
+/// A `simulate` folder: the curve (loading and unloading branches, broken bonds), the kinetic / elastic
+/// energy ratio along it (is the run quasi-static?), and the run's numbers: results, energy account,
+/// breaks by mode, the qualitative measures.
+void simulate_report(const fs::path& dir, const json& run, const fs::path& plots, std::ostringstream& md, std::vector<Plot>& out) {
+    const std::string test = run.at("test").get<std::string>();
+    const CsvTable t = read_csv(dir / "curve.csv");
+    auto col = [&](const std::string& name) {
+        for (std::size_t k = 0; k < t.columns.size(); ++k)
+            if (t.columns[k] == name) return k;
+        throw std::runtime_error((dir / "curve.csv").string() + ": no column \"" + name + "\" (a curve.csv of stalk simulate has " +
+                                 "x, force [N], branch, time [s], kinetic_ratio [1], broken_bonds [1])");
+    };
+    const std::size_t cf = col("force [N]"), cb = col("branch"), ck = col("kinetic_ratio [1]"), cn = col("broken_bonds [1]");
+    // x as the plots show it: bending mm of anvil travel, compression % of D, cutting ms since the cut began
+    const std::string xc = t.columns.at(0);
+    const bool frac = xc == "deflection [1]", knife = xc == "knife_time [s]";
+    const double xs = frac ? 100.0 : 1e3;
+    const std::string xlabel = frac ? "deflection [% of D]" : knife ? "time since the cut began [ms]" : "anvil displacement [mm]";
+    std::vector<std::vector<double>> rows;
+    for (const auto& r : t.rows) rows.push_back({r[0] * xs, r[cf], r[cb], r[ck], r[cn]});
+    const std::string name = "simulate_" + test;
+    const fs::path dat = plots / (name + ".dat");
+    write_dat(dat, rows, "x(" + std::string(frac ? "% of D" : knife ? "ms" : "mm") + ") force_N branch kinetic_ratio broken_bonds");
+    const std::string f = quoted(dat);
+    std::ostringstream s;
+    s << "set key below\nset xlabel '" << xlabel << "'\nset ylabel 'force [N]'\nset y2label 'broken bonds'\nset y2tics\nset ytics nomirror\n";
+    s << "plot " << f << " u 1:($3==0?$2:1/0) w l lw 2 lc rgb '#cc2222' t 'force, loading', " << f
+      << " u 1:($3==1?$2:1/0) w l lw 2 lc rgb '#2222cc' t 'force, unloading', " << f
+      << " u 1:5 axes x1y2 w l dt 2 lc rgb '#555555' t 'broken bonds (right axis)'";
+    out.push_back({name, test + ": simulated curve", s.str()});
+    std::ostringstream k;
+    // the first samples, before the tool has strained anything, have an elastic energy near zero and
+    // ratios up to 1e15: they are left to the log scale's top
+    k << "set key below\nset logscale y\nset format y '10^{%T}'\nset yrange [1e-6:1e3]\nset xlabel '" << xlabel << "'\nset ylabel 'kinetic / elastic energy'\n";
+    k << "plot " << f << " u 1:($4>0?$4:1/0) w l lw 2 lc rgb '#cc2222' t 'kinetic / elastic', 1 w l dt 2 lc rgb 'black' t 'kinetic = elastic'";
+    out.push_back({name + "_kinetic", test + ": kinetic against elastic energy (quasi-static when well below 1)", k.str()});
+
+    const json& res = run.at("results");
+    const json& rr = run.at("run");
+    md << "## Simulated " << test << " test, seed " << run.at("seed").get<std::uint64_t>() << "\n\n";
+    md << "| quantity | value |\n|---|---|\n";
+    md << "| peak force [N] | " << fmt_g(res.at("peak_force_N").get<double>()) << " |\n";
+    md << "| at " << res.at("peak_x_column").get<std::string>() << " | " << fmt_g(res.at("peak_x").get<double>()) << " |\n";
+    if (res.contains("cutting_work_J")) {
+        md << "| cutting work [J] | " << fmt_g(res.at("cutting_work_J").get<double>()) << " |\n";
+        md << "| impact speed [m/s] | " << fmt_g(res.at("impact_speed_m_per_s").get<double>()) << " |\n";
+    }
+    md << "| largest kinetic / elastic energy | " << fmt_g(res.at("max_kinetic_ratio").get<double>()) << " |\n";
+    md << "| steps x time step | " << rr.at("steps").get<long long>() << " x " << fmt_g(rr.at("dt_s").get<double>()) << " s = "
+       << fmt_g(rr.at("simulated_time_s").get<double>()) << " s |\n";
+    md << "| wall time [s] (threads) | " << fmt_g(rr.at("wall_seconds").get<double>()) << " (" << rr.at("threads").get<int>() << ") |\n";
+    const json& br = run.at("breaks");
+    md << "| broken bonds | " << br.at("count").get<long long>();
+    for (auto it = br.at("by_mode").begin(); it != br.at("by_mode").end(); ++it) md << (it == br.at("by_mode").begin() ? " (" : ", ") << it.key() << " " << it->get<long long>();
+    md << (br.at("by_mode").empty() ? "" : ")") << " |\n";
+    const json& q = run.at("qualitative");
+    md << "| ovalisation of the loaded section, largest / at the end | " << fmt_g(q.at("ovalisation_max").get<double>()) << " / "
+       << fmt_g(q.at("ovalisation_end").get<double>()) << " |\n";
+    md << "| residual deflection [" << q.at("residual_deflection_unit").get<std::string>() << "], springback | "
+       << fmt_g(q.at("residual_deflection").get<double>()) << ", " << fmt_g(q.at("springback").get<double>()) << " |\n\n";
+    md << "Energy account [J] (work in = stored + dissipated + balance error):\n\n| term | J |\n|---|---|\n";
+    // in the account's order (run.json's keys are sorted); a term an older run.json lacks is left out
+    const json& e = run.at("energy");
+    for (const char* k : {"work_in", "work_tools", "work_external", "work_constraints", "stored", "kinetic", "bond_strain",
+                          "contact_elastic", "gravity_potential", "initial", "dissipated", "local_damping", "viscous_damping",
+                          "bond_damping", "contact_damping", "friction", "rolling_friction", "broken_bonds", "balance_error",
+                          "relative_balance_error"})
+        if (e.contains(k) && e.at(k).is_number()) md << "| " << k << " | " << fmt_g(e.at(k).get<double>()) << " |\n";
+    md << "\n";
+}
+
+/// A `convergence` folder: its table (convergence.md) as it stands.
+void convergence_report(const fs::path& dir, std::ostringstream& md) {
+    std::ifstream in(dir / "convergence.md");
+    if (!in) throw std::runtime_error("cannot read " + (dir / "convergence.md").string());
+    md << "## Convergence of the protocols (each test at its speed and at half of it)\n\n"
+       << std::string(std::istreambuf_iterator<char>(in), {}) << "\n";
 }
 
 std::string md_to_html(const std::string& md, const std::string& title) {
@@ -251,7 +338,7 @@ int cmd_report(const ReportArgs& a) {
             write_dat(plots / (name + ".dat"), rows, "x mean q_lo q_hi mean_ci_lo mean_ci_hi pred_lo pred_hi measured");
             std::ostringstream sc;
             sc << "set xlabel '" << (frac ? "deflection [% of D]" : "anvil displacement [mm]") << "'\nset ylabel 'force [N]'\n";
-            const std::string f = "'" + (plots / (name + ".dat")).string() + "'";
+            const std::string f = quoted(plots / (name + ".dat"));
             sc << "plot " << f << " u 1:7:8 w filledcurves lc rgb '#ddddff' t 'simultaneous prediction band', "
                << f << " u 1:3:4 w filledcurves lc rgb '#aaaaee' t 'pointwise " << b.levels.front() * 100 << "-" << b.levels.back() * 100 << " %', "
                << f << " u 1:5:6 w filledcurves lc rgb '#cc8888' t 'CI of the mean', "
@@ -337,7 +424,21 @@ int cmd_report(const ReportArgs& a) {
                                     dir / "plots" / "diagnosis_residual_compression.png", dir / "plots" / "diagnosis_overlay_compression.png"})
             if (fs::exists(png)) md << "![" << png.stem().string() << "](plots/" << png.filename().string() << ")\n\n";
     }
-    if (!any) throw std::invalid_argument("report: " + a.in + " holds no results.json, study.json, ensemble.h5 or diagnosis.json");
+    if (fs::exists(dir / "curve.csv") && fs::exists(dir / "run.json")) {  // simulate
+        const json run = read_json(dir / "run.json");
+        if (run.contains("test")) {
+            any = true;
+            simulate_report(dir, run, plots, md, list);
+        }
+    }
+    if (fs::exists(dir / "convergence.json")) {  // convergence
+        any = true;
+        convergence_report(dir, md);
+    }
+    if (!any)
+        throw std::invalid_argument("report: " + a.in +
+                                    " holds no results.json, study.json, ensemble.h5, diagnosis.json, convergence.json or "
+                                    "curve.csv with run.json (simulate)");
     list.push_back(strength_distribution_plot(plots));
     for (const Plot& p : list) {
         render_plot(plots, p);

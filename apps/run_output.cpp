@@ -53,6 +53,7 @@ json energy_json(const EnergyAccount& e) {
             {"bond_damping", e.bond_damping},
             {"contact_damping", e.contact_damping},
             {"friction", e.friction},
+            {"rolling_friction", e.rolling_friction},
             {"broken_bonds", e.broken_bonds},
             {"stored", e.stored()},
             {"work_in", e.work_in()},

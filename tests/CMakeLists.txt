@@ -55,6 +55,8 @@ set_tests_properties(test_diagnose_lab_a test_diagnose_lab_b PROPERTIES
 # Command-line tests (shell scripts driving the stalk program)
 add_test(NAME cli_calibrate COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_calibrate.sh $<TARGET_FILE:stalk> ${PROJECT_SOURCE_DIR})
 set_tests_properties(cli_calibrate PROPERTIES ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT} COST 30)
+add_test(NAME cli_simulate COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_simulate.sh $<TARGET_FILE:stalk>)
+set_tests_properties(cli_simulate PROPERTIES ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT} COST 20)
 # the next longest (about 66 s and 35 s) before the short ones, so the short ones fill the end
 set_tests_properties(test_calibration PROPERTIES COST 60)
 

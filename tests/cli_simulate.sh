@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+# CLI test of `stalk simulate`, `stalk convergence` and their `stalk report`: one real compression test
+# of the default specimen, its outputs checked against each other and against conservation of energy,
+# the report's plot data against curve.csv, and bad input refused with exit code 2, a message naming the
+# file, the field and the rule, and nothing left behind.
+set -euo pipefail
+stalk="$1"
+out="$(mktemp -d)"; trap 'rm -rf "$out"' EXIT
+fail() { echo "FAIL: $*"; exit 1; }
+
+"$stalk" simulate --test compression --out "$out/s" --vtk-frames 3 --threads 1 -q
+for f in curve.csv run.json breaks.csv vtk/particles.pvd vtk/bonds.pvd; do test -s "$out/s/$f" || fail "simulate: $f missing"; done
+stray=$(ls -A "$out" | grep -v '^s$' || true)
+[ -z "$stray" ] || fail "simulate left staging folders: $stray"
+/usr/bin/python3 - "$out/s" <<'PY'
+import csv, json, os, re, sys
+d = sys.argv[1]
+run = json.load(open(os.path.join(d, "run.json")))
+rows = [r for r in csv.reader(l for l in open(os.path.join(d, "curve.csv")) if not l.startswith("#"))]
+head, rows = rows[0], [[float(v) for v in r] for r in rows[1:]]
+assert head[:3] == ["deflection [1]", "force [N]", "branch"], head
+assert len(rows) == run["results"]["curve_samples"], (len(rows), run["results"]["curve_samples"])
+# the peak run.json reports is the largest force of the loading branch curve.csv holds (curve.csv prints
+# 10 significant digits: relative 1e-9)
+load = [r for r in rows if r[2] == 0]
+peak = max(load, key=lambda r: r[1])
+assert abs(peak[1] - run["results"]["peak_force_N"]) <= 1e-9 * peak[1], (peak, run["results"])
+assert abs(peak[0] - run["results"]["peak_x"]) <= 1e-9, (peak, run["results"])
+# both branches are there, the deflection rises on loading and falls on unloading
+assert load and any(r[2] == 1 for r in rows)
+assert all(b[0] >= a[0] for a, b in zip(load, load[1:]))
+# conservation of energy, from the account's own terms: work in = stored + dissipated + balance error; a
+# damped quasi-static run closes to a few per cent (README: bending 1.7 %), 5 % bounds it
+e = run["energy"]
+assert abs(e["work_in"] - (e["work_tools"] + e["work_external"] + e["work_constraints"])) <= 1e-9 * e["work_in"], e
+parts = ["local_damping", "viscous_damping", "bond_damping", "contact_damping", "friction", "rolling_friction", "broken_bonds"]
+assert abs(e["stored"] - (e["kinetic"] + e["bond_strain"] + e["contact_elastic"] + e["gravity_potential"])) <= 1e-9 * e["work_in"], e
+diss = sum(e[p] for p in parts)
+assert abs(diss - e["dissipated"]) <= 1e-6 * e["dissipated"], (diss, e["dissipated"])
+bal = e["work_in"] - e["stored"] - e["dissipated"] - e["initial"]
+assert abs(bal) <= 0.05 * e["work_in"], (bal, e)
+# breaks.csv holds every break run.json counts, and by mode
+modes = [l.rstrip("\n").split(",")[7] for l in open(os.path.join(d, "breaks.csv")) if l[0].isdigit()]
+assert len(modes) == run["breaks"]["count"] > 0, (len(modes), run["breaks"])
+for m, n in run["breaks"]["by_mode"].items(): assert modes.count(m) == n, (m, n)
+# the VTK series indexes three frames whose files exist
+pvd = open(os.path.join(d, "vtk", "particles.pvd")).read()
+frames = re.findall(r'file="([^"]+)"', pvd)
+assert len(frames) == 3 and all(os.path.exists(os.path.join(d, "vtk", f)) for f in frames), frames
+print("simulate: peak %.1f N at %.3f D, %d breaks, energy balance %.2f %%" % (peak[1], peak[0], len(modes), 100 * bal / e["work_in"]))
+PY
+
+# report of the simulate folder: the plot data are curve.csv's numbers (deflection in % of D)
+"$stalk" report --in "$out/s" -q
+for f in simulate_compression.png simulate_compression.svg simulate_compression_kinetic.png; do
+  test -s "$out/s/plots/$f" || fail "report: plots/$f missing"
+done
+grep -q "Simulated compression test, seed 1" "$out/s/report.md" || fail "report.md lacks the simulate section"
+/usr/bin/python3 - "$out/s/curve.csv" "$out/s/plots/simulate_compression.dat" <<'PY'
+import sys
+csv = [[float(v) for v in l.split(",")] for l in open(sys.argv[1]) if l[0].isdigit() or l[0] == "-"]
+dat = [[float(v) for v in l.split()] for l in open(sys.argv[2]) if not l.startswith("#")]
+assert len(csv) == len(dat) > 0, (len(csv), len(dat))
+for c, p in zip(csv, dat):
+    assert abs(p[0] - 100 * c[0]) <= 1e-9 * max(1.0, abs(p[0])) and p[1] == c[1] and p[2] == c[2] and p[4] == c[5], (c, p)
+print("report plot data == curve.csv:", len(dat), "rows")
+PY
+
+# convergence of one test and one seed, and its report
+"$stalk" convergence --test compression --seeds 1 --out "$out/c" --threads 1 -q > "$out/conv.log"
+/usr/bin/python3 - "$out/c/convergence.json" <<'PY'
+import json, sys
+c = json.load(open(sys.argv[1]))
+assert [r["test"] for r in c["rows"]] == ["compression"] and c["seeds"] == [1], c["rows"]
+r = c["rows"][0]
+# the halved speed is half the speed
+assert abs(r["halved"] - 0.5 * r["setting"]) <= 1e-12 * r["setting"], r
+assert r["peak_or_work"] > 0 and r["peak_or_work_halved"] > 0
+PY
+"$stalk" report --in "$out/c" -q
+grep -q "Convergence of the protocols" "$out/c/report.md" || fail "report.md lacks the convergence table"
+
+# bad input: exit 2, the file, the field and the rule, no results folder
+printf '{"material": {"bond": {"youngs_modulus_Pa": -1}}}' > "$out/bad.json"
+set +e
+"$stalk" simulate --test bending --config "$out/bad.json" --out "$out/x" 2> "$out/err1"; rc1=$?
+"$stalk" report --in "$out/bad.json" 2> "$out/err2"; rc2=$?
+set -e
+[ $rc1 -eq 2 ] && grep -q "bad.json" "$out/err1" && grep -q "youngs_modulus" "$out/err1" || fail "negative modulus: rc $rc1 $(cat "$out/err1")"
+test ! -e "$out/x" || fail "a refused simulate left $out/x behind"
+[ $rc2 -eq 2 ] && grep -q "not a directory" "$out/err2" || fail "report of a file: rc $rc2 $(cat "$out/err2")"
+echo "cli_simulate: all checks passed"
