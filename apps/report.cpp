@@ -9,6 +9,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <optional>
@@ -181,6 +183,52 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
     k << "plot " << f << " u 1:($4>0?$4:1/0) w l lw 2 lc rgb '#cc2222' t 'kinetic / elastic', 1 w l dt 2 lc rgb 'black' t 'kinetic = elastic'";
     out.push_back({name + "_kinetic", test + ": kinetic against elastic energy (quasi-static when well below 1)", k.str()});
 
+    // where the bonds broke, the rind unrolled: axial position (global x, the specimen axis) against the
+    // angle around it, atan2(z, y) (90 degrees = the top, where the anvil, the upper plate and the knife come
+    // from); the crack pattern the seed paper compares by eye (crushed section, vertical and horizontal
+    // breaks in compression, a straight or an L-shaped cut)
+    const std::vector<std::string> modes{"compression", "tension", "shear", "initial"};
+    std::vector<std::vector<double>> brk;
+    {
+        const fs::path bf = dir / "breaks.csv";
+        std::ifstream in(bf);
+        if (!in) throw std::runtime_error("cannot read " + bf.string());
+        std::string line;
+        bool header = false;
+        int ln = 0;
+        while (std::getline(in, line)) {
+            ++ln;
+            if (line.empty() || line[0] == '#') continue;
+            if (!header) {  // time [s],bond,i,j,x [m],y [m],z [m],mode,stress_ratio [1]
+                header = true;
+                continue;
+            }
+            std::vector<std::string> c;
+            std::istringstream ls(line);
+            for (std::string v; std::getline(ls, v, ',');) c.push_back(v);
+            const auto m = c.size() == 9 ? std::find(modes.begin(), modes.end(), c[7]) : modes.end();
+            if (m == modes.end())
+                throw std::runtime_error(bf.string() + ":" + std::to_string(ln) + ": expected 9 fields with mode one of compression, " +
+                                         "tension, shear, initial");
+            const double x = std::stod(c[4]), y = std::stod(c[5]), z = std::stod(c[6]);
+            brk.push_back({x * 1e3, std::atan2(z, y) * 180.0 / M_PI, std::stod(c[0]) * 1e3, double(m - modes.begin())});
+        }
+    }
+    const fs::path bdat = plots / (name + "_breaks.dat");
+    write_dat(bdat, brk, "x_mm angle_deg(atan2(z,y)) time_ms mode(0 compression, 1 tension, 2 shear, 3 initial)");
+    std::ostringstream b;
+    b << "set key below\nset xlabel 'axial position x [mm]'\nset ylabel 'angle around the axis [deg] (90 = top)'\n"
+         "set yrange [-180:180]\nset ytics 45\n";
+    const std::string bq = quoted(bdat);
+    const char* colour[] = {"#cc2222", "#2222cc", "#22aa22", "#888888"};
+    const char* point[] = {"7", "5", "9", "1"};
+    b << "plot ";
+    for (std::size_t m = 0; m < modes.size(); ++m)
+        b << (m ? ", " : "") << bq << " u 1:($4==" << m << "?$2:1/0) w p pt " << point[m] << " ps 0.8 lc rgb '" << colour[m] << "' t '"
+          << modes[m] << "'";
+    if (brk.empty()) b << ", 0 w l lc rgb 'white' t 'no bond broke'";
+    out.push_back({name + "_breaks", test + ": where the bonds broke (the rind unrolled)", b.str()});
+
     const json& res = run.at("results");
     const json& rr = run.at("run");
     md << "## Simulated " << test << " test, seed " << run.at("seed").get<std::uint64_t>() << "\n\n";
@@ -203,7 +251,11 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
     md << "| ovalisation of the loaded section, largest / at the end | " << fmt_g(q.at("ovalisation_max").get<double>()) << " / "
        << fmt_g(q.at("ovalisation_end").get<double>()) << " |\n";
     md << "| residual deflection [" << q.at("residual_deflection_unit").get<std::string>() << "], springback | "
-       << fmt_g(q.at("residual_deflection").get<double>()) << ", " << fmt_g(q.at("springback").get<double>()) << " |\n\n";
+       << fmt_g(q.at("residual_deflection").get<double>()) << ", " << fmt_g(q.at("springback").get<double>()) << " |\n";
+    if (test == "cutting")
+        md << "| cut: RMS distance of the breaks from the knife plane [m], share within one sphere diameter | "
+           << fmt_g(q.at("cut_spread_m").get<double>()) << ", " << fmt_g(q.at("cut_within_d").get<double>()) << " |\n";
+    md << "\n";
     md << "Energy account [J] (work in = stored + dissipated + balance error):\n\n| term | J |\n|---|---|\n";
     // in the account's order (run.json's keys are sorted); a term an older run.json lacks is left out
     const json& e = run.at("energy");

@@ -30,7 +30,9 @@ assert abs(peak[0] - run["results"]["peak_x"]) <= 1e-9, (peak, run["results"])
 assert load and any(r[2] == 1 for r in rows)
 assert all(b[0] >= a[0] for a, b in zip(load, load[1:]))
 # conservation of energy, from the account's own terms: work in = stored + dissipated + balance error; a
-# damped quasi-static run closes to a few per cent (README: bending 1.7 %), 5 % bounds it
+# damped press test at its default step closes to a few per cent of the work in (measured in session 18:
+# bending 1.4 %, this compression 3.7 %; the integration error of the dissipation terms at 0.39 of the
+# critical step), 5 % bounds it
 e = run["energy"]
 assert abs(e["work_in"] - (e["work_tools"] + e["work_external"] + e["work_constraints"])) <= 1e-9 * e["work_in"], e
 parts = ["local_damping", "viscous_damping", "bond_damping", "contact_damping", "friction", "rolling_friction", "broken_bonds"]
@@ -52,7 +54,7 @@ PY
 
 # report of the simulate folder: the plot data are curve.csv's numbers (deflection in % of D)
 "$stalk" report --in "$out/s" -q
-for f in simulate_compression.png simulate_compression.svg simulate_compression_kinetic.png; do
+for f in simulate_compression.png simulate_compression.svg simulate_compression_kinetic.png simulate_compression_breaks.png; do
   test -s "$out/s/plots/$f" || fail "report: plots/$f missing"
 done
 grep -q "Simulated compression test, seed 1" "$out/s/report.md" || fail "report.md lacks the simulate section"
@@ -64,6 +66,18 @@ assert len(csv) == len(dat) > 0, (len(csv), len(dat))
 for c, p in zip(csv, dat):
     assert abs(p[0] - 100 * c[0]) <= 1e-9 * max(1.0, abs(p[0])) and p[1] == c[1] and p[2] == c[2] and p[4] == c[5], (c, p)
 print("report plot data == curve.csv:", len(dat), "rows")
+PY
+# the break map: one point per line of breaks.csv, x in mm and the angle atan2(z, y) around the axis
+/usr/bin/python3 - "$out/s/breaks.csv" "$out/s/plots/simulate_compression_breaks.dat" <<'PY'
+import math, sys
+modes = ["compression", "tension", "shear", "initial"]
+brk = [l.rstrip("\n").split(",") for l in open(sys.argv[1]) if l[0].isdigit()]
+dat = [[float(v) for v in l.split()] for l in open(sys.argv[2]) if not l.startswith("#")]
+assert len(brk) == len(dat) > 0, (len(brk), len(dat))
+for b, p in zip(brk, dat):
+    x, y, z = (float(v) for v in b[4:7])
+    assert abs(p[0] - 1e3 * x) <= 1e-9 and abs(p[1] - math.degrees(math.atan2(z, y))) <= 1e-6 and p[3] == modes.index(b[7]), (b, p)
+print("break map == breaks.csv:", len(dat), "breaks")
 PY
 
 # convergence of one test and one seed, and its report
