@@ -98,6 +98,9 @@ int cmd_ensemble(const EnsembleArgs& a) {
         std::fprintf(stderr, "ensemble: %d members x %d tests at S_C/S_T/S_S = %.4g/%.4g/%.4g MPa, CoV %.2f (from %s) on %d rank(s)...\n",
                      o.members, int(o.bending) + int(o.compression) + int(o.cutting), params[0] / 1e6, params[1] / 1e6,
                      params[2] / 1e6, cov, source.c_str(), mpi_size());
+    if (!a.quiet && mpi_rank() == 0 && cov == 0)
+        std::fprintf(stderr, "ensemble: note: at CoV 0 every seed draws the same strengths, so all members are one specimen "
+                             "and the bands have no width (give --cov or --from a calibration at CoV > 0)\n");
     const auto t0 = std::chrono::steady_clock::now();
     const EnsembleResult r = run_ensemble(lab, mat, o, &meas);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
