@@ -3,6 +3,7 @@
 
 #include "core/seeding.h"
 
+#include <gsl/gsl_blas.h>
 #include <gsl/gsl_cdf.h>
 #include <gsl/gsl_multifit_nlinear.h>
 
@@ -328,6 +329,15 @@ struct Context {
         gsl_multifit_nlinear_covar(gsl_multifit_nlinear_jac(w), 0.0, covar);
         std::vector<double> gse;
         FitState s0 = state(best, {});
+        s0.refit_iterations = static_cast<int>(gsl_multifit_nlinear_niter(w));
+        s0.refit_step = gsl_blas_dnrm2(q);
+        // (GSL's driver returns GSL_EMAXITER with info GSL_ENOPROG when its first iteration found no step
+        // that lowers chi2)
+        s0.refit_status = status == GSL_SUCCESS                            ? "converged"
+                          : status == GSL_EMAXITER && info == GSL_ENOPROG ? "no step lowered chi2"
+                          : status == GSL_EMAXITER                        ? "iteration limit"
+                          : status == GSL_ENOPROG                         ? "no further progress"
+                                                                          : gsl_strerror(status);
         const double scale = s0.n > static_cast<int>(k) ? std::max(1.0, std::sqrt(s0.chi2 / (s0.n - static_cast<double>(k)))) : 1.0;
         for (std::size_t j = 0; j < ne; ++j)
             gse.push_back(std::sqrt(std::max(0.0, gsl_matrix_get(covar, nt + j, nt + j))) * effect_info(fit.effects[j]).step * scale);
@@ -335,6 +345,10 @@ struct Context {
         gsl_matrix_free(covar);
         gsl_vector_free(q0);
         gsl_multifit_nlinear_free(w);
+        // Whether it moved at all (known since session 14: a confirmed seating refit on the bundled data had
+        // never left its profile's size, which nothing said)
+        say("    refit: " + std::to_string(s0.refit_iterations) + " iteration(s), " + s0.refit_status + ", moved " +
+            fmt(s0.refit_step, 3) + " from its start (scaled)" + (s0.refit_stayed() ? ": it stayed at its start" : ""));
         return s0;
     }
 };

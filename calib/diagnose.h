@@ -195,6 +195,15 @@ struct FitState {
     double chi2 = 0, bic = 0, aic = 0;
     int n = 0, k = 0;
     int evaluations = 0;                ///< model points run to reach this state
+    /// How the refit that produced this state went (refit_iterations -1: not a refit). refit_step: the
+    /// length of the fitted move from the start in the refit's scaled coordinates (log strengths, effects
+    /// in their screening steps); below kRefitStayed the refit stayed at its start (the start was the best
+    /// point it found, e.g. a profile's best size, or no step was accepted). refit_status: GSL's, as text.
+    int refit_iterations = -1;
+    double refit_step = 0;
+    std::string refit_status;
+    static constexpr double kRefitStayed = 1e-6;  ///< a move of 1e-6 in ln strength is 1e-4 %: none
+    bool refit_stayed() const { return refit_iterations >= 0 && refit_step < kRefitStayed; }
     std::vector<TestError> errors;
     std::vector<ResidualStats> residual_stats;  ///< per test, pointwise-whitened (sigma = sqrt(Sigma_ii))
     double total_error() const;                 ///< RMS of the per-test errors

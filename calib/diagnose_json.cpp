@@ -59,7 +59,10 @@ nlohmann::json state_json(const FitState& s, const std::vector<std::string>& the
     return {{"theta", th},         {"parameters", strengths}, {"effects", eff},   {"chi2", s.chi2},
             {"rows", s.n},         {"fitted_parameters", s.k}, {"bic", s.bic},     {"aic", s.aic},
             {"errors", errs},      {"total_error", s.total_error()}, {"geometric_error", s.geometric_error()}, {"residual", res}, {"model_mean", s.mean},
-            {"model_mean_se", s.mean_se}, {"whitened_residual", s.whitened}};
+            {"model_mean_se", s.mean_se}, {"whitened_residual", s.whitened},
+            {"refit", s.refit_iterations < 0 ? nlohmann::json(nullptr)
+                                             : nlohmann::json{{"iterations", s.refit_iterations}, {"step", s.refit_step},
+                                                              {"stayed_at_start", s.refit_stayed()}, {"status", s.refit_status}}}};
 }
 }  // namespace
 

@@ -364,7 +364,33 @@ TEST_CASE("a hidden effect is ranked first, its size recovered, the error at lea
         CHECK(se < 0.1 * std::abs(size));
         CHECK(std::abs(g - size) < 4 * se + 0.05 * std::abs(size));
         CHECK(d.final.errors[0].error <= 0.5 * d.initial.errors[0].error);
+        // the refit moved from its start (the profile's size with the base strengths): the strengths and the
+        // size are fitted jointly, so it cannot already be at the optimum; the state records that it did
+        CHECK(d.rounds[0].after.refit_iterations >= 1);
+        CHECK(d.rounds[0].after.refit_step > 1e-3);
+        CHECK(!d.rounds[0].after.refit_stayed());
+        CHECK(d.calibrated.refit_iterations == -1);  // not a refit
     }
+}
+
+TEST_CASE("a refit that starts at the optimum says it stayed there", "[diagnose]") {
+    // measured = the model's own seed mean at kStart with the common seeds: the polish (a refit of the
+    // strengths on chi2) starts with a zero residual, up to the summation's round-off, so its gradient is
+    // zero and no step can lower chi2
+    const DiagnosisModel model = synthetic_model();
+    DiagnoseOptions o = fast_options();
+    o.candidates = {"compliance"};
+    OutputRows rows = synthetic_data({}, 7);
+    const Eigen::MatrixXd Y = model.run({ModelPoint{kStart, {}}}, o.seeds).front();
+    for (Eigen::Index k = 0; k < Y.rows(); ++k) rows.measured[static_cast<std::size_t>(k)] = Y.row(k).mean();
+    const Diagnosis d = diagnose(model, rows, kStart, o);
+    INFO("polish: " << d.polished.refit_iterations << " iterations, " << d.polished.refit_status << ", step " << d.polished.refit_step);
+    CHECK(d.polished.refit_iterations >= 0);
+    CHECK(d.polished.refit_step < FitState::kRefitStayed);
+    CHECK(d.polished.refit_stayed());
+    CHECK(d.polished.refit_status == "no step lowered chi2");  // GSL: no progress in the first iteration
+    CHECK(d.polished.chi2 < 1e-12);
+    CHECK(d.found.empty());
 }
 
 TEST_CASE("a large effect whose linearisation looks like another is ranked first by its profile", "[diagnose]") {
