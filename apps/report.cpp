@@ -207,11 +207,17 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
             std::istringstream ls(line);
             for (std::string v; std::getline(ls, v, ',');) c.push_back(v);
             const auto m = c.size() == 9 ? std::find(modes.begin(), modes.end(), c[7]) : modes.end();
-            if (m == modes.end())
-                throw std::runtime_error(bf.string() + ":" + std::to_string(ln) + ": expected 9 fields with mode one of compression, " +
-                                         "tension, shear, initial");
-            const double x = std::stod(c[4]), y = std::stod(c[5]), z = std::stod(c[6]);
-            brk.push_back({x * 1e3, std::atan2(z, y) * 180.0 / M_PI, std::stod(c[0]) * 1e3, double(m - modes.begin())});
+            double x = 0, y = 0, z = 0, time = 0;
+            bool numbers = m != modes.end();
+            try {
+                if (numbers) x = std::stod(c[4]), y = std::stod(c[5]), z = std::stod(c[6]), time = std::stod(c[0]);
+            } catch (const std::logic_error&) {  // std::invalid_argument, std::out_of_range
+                numbers = false;
+            }
+            if (!numbers)
+                throw std::runtime_error(bf.string() + ":" + std::to_string(ln) + ": expected 9 fields (time, bond, i, j, x, y, z as numbers, " +
+                                         "mode one of compression, tension, shear, initial, stress ratio)");
+            brk.push_back({x * 1e3, std::atan2(z, y) * 180.0 / M_PI, time * 1e3, double(m - modes.begin())});
         }
     }
     const fs::path bdat = plots / (name + "_breaks.dat");

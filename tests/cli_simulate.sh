@@ -27,8 +27,9 @@ peak = max(load, key=lambda r: r[1])
 assert abs(peak[1] - run["results"]["peak_force_N"]) <= 1e-9 * peak[1], (peak, run["results"])
 assert abs(peak[0] - run["results"]["peak_x"]) <= 1e-9, (peak, run["results"])
 # both branches are there, the deflection rises on loading and falls on unloading
-assert load and any(r[2] == 1 for r in rows)
-assert all(b[0] >= a[0] for a, b in zip(load, load[1:]))
+unload = [r for r in rows if r[2] == 1]
+assert load and unload and rows.index(unload[0]) == len(load), "loading first, then unloading"
+assert all(b[0] >= a[0] for a, b in zip(load, load[1:])) and all(b[0] <= a[0] for a, b in zip(unload, unload[1:]))
 # conservation of energy, from the account's own terms: work in = stored + dissipated + balance error; a
 # damped press test at its default step closes to a few per cent of the work in (measured in session 18:
 # bending 1.4 %, this compression 3.7 %; the integration error of the dissipation terms at 0.39 of the
