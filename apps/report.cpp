@@ -155,7 +155,7 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
     auto col = [&](const std::string& name) {
         for (std::size_t k = 0; k < t.columns.size(); ++k)
             if (t.columns[k] == name) return k;
-        throw std::runtime_error((dir / "curve.csv").string() + ": no column \"" + name + "\" (a curve.csv of stalk simulate has " +
+        throw std::invalid_argument((dir / "curve.csv").string() + ": no column \"" + name + "\" (a curve.csv of stalk simulate has " +
                                  "x, force [N], branch, time [s], kinetic_ratio [1], broken_bonds [1])");
     };
     const std::size_t cf = col("force [N]"), cb = col("branch"), ck = col("kinetic_ratio [1]"), cn = col("broken_bonds [1]");
@@ -177,8 +177,9 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
       << " u 1:5 axes x1y2 w l dt 2 lc rgb '#555555' t 'broken bonds (right axis)'";
     out.push_back({name, test + ": simulated curve", s.str()});
     std::ostringstream k;
-    // the first samples, before the tool has strained anything, have an elastic energy near zero and
-    // ratios up to 1e15: they are left to the log scale's top
+    // where the elastic energy is near zero (before the tool touches, after the specimen has broken apart)
+    // the ratio runs to 1e7-1e15: those samples lie above the plot's top (run.json's max_kinetic_ratio
+    // counts only samples with the force above 5 % of its peak)
     k << "set key below\nset logscale y\nset format y '10^{%T}'\nset yrange [1e-6:1e3]\nset xlabel '" << xlabel << "'\nset ylabel 'kinetic / elastic energy'\n";
     k << "plot " << f << " u 1:($4>0?$4:1/0) w l lw 2 lc rgb '#cc2222' t 'kinetic / elastic', 1 w l dt 2 lc rgb 'black' t 'kinetic = elastic'";
     out.push_back({name + "_kinetic", test + ": kinetic against elastic energy (quasi-static when well below 1)", k.str()});
@@ -215,7 +216,7 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
                 numbers = false;
             }
             if (!numbers)
-                throw std::runtime_error(bf.string() + ":" + std::to_string(ln) + ": expected 9 fields (time, bond, i, j, x, y, z as numbers, " +
+                throw std::invalid_argument(bf.string() + ":" + std::to_string(ln) + ": expected 9 fields (time, bond, i, j, x, y, z as numbers, " +
                                          "mode one of compression, tension, shear, initial, stress ratio)");
             brk.push_back({x * 1e3, std::atan2(z, y) * 180.0 / M_PI, time * 1e3, double(m - modes.begin())});
         }
@@ -254,7 +255,7 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
     for (auto it = br.at("by_mode").begin(); it != br.at("by_mode").end(); ++it) md << (it == br.at("by_mode").begin() ? " (" : ", ") << it.key() << " " << it->get<long long>();
     md << (br.at("by_mode").empty() ? "" : ")") << " |\n";
     const json& q = run.at("qualitative");
-    md << "| ovalisation of the loaded section, largest / at the end | " << fmt_g(q.at("ovalisation_max").get<double>()) << " / "
+    md << "| ovalisation of the loaded section, at the largest deformation / at the end | " << fmt_g(q.at("ovalisation_max").get<double>()) << " / "
        << fmt_g(q.at("ovalisation_end").get<double>()) << " |\n";
     md << "| residual deflection [" << q.at("residual_deflection_unit").get<std::string>() << "], springback | "
        << fmt_g(q.at("residual_deflection").get<double>()) << ", " << fmt_g(q.at("springback").get<double>()) << " |\n";
@@ -277,7 +278,7 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
 void convergence_report(const fs::path& dir, std::ostringstream& md) {
     std::ifstream in(dir / "convergence.md");
     if (!in) throw std::runtime_error("cannot read " + (dir / "convergence.md").string());
-    md << "## Convergence of the protocols (each test at its speed and at half of it)\n\n"
+    md << "## Convergence of the protocols (each press test at its speed and at half of it; the cut at its time step and half of it)\n\n"
        << std::string(std::istreambuf_iterator<char>(in), {}) << "\n";
 }
 
@@ -486,7 +487,11 @@ int cmd_report(const ReportArgs& a) {
         const json run = read_json(dir / "run.json");
         if (run.contains("test")) {
             any = true;
-            simulate_report(dir, run, plots, md, list);
+            try {
+                simulate_report(dir, run, plots, md, list);
+            } catch (const json::exception& e) {  // a key of run.json missing or of the wrong type
+                throw std::invalid_argument((dir / "run.json").string() + ": not a run.json of stalk simulate (" + e.what() + ")");
+            }
         }
     }
     if (fs::exists(dir / "convergence.json")) {  // convergence

@@ -330,13 +330,20 @@ struct Context {
         std::vector<double> gse;
         FitState s0 = state(best, {});
         s0.refit_iterations = static_cast<int>(gsl_multifit_nlinear_niter(w));
-        s0.refit_step = gsl_blas_dnrm2(q);
+        // the move of the point the state is made at (clamped to the bounds: GSL's own position can drift
+        // past a bound, where the clamped objective is flat), in the refit's scaled coordinates
+        double moved2 = 0;
+        for (std::size_t i = 0; i < nt; ++i) moved2 += (best.theta[i] - start.theta[i]) * (best.theta[i] - start.theta[i]);
+        for (std::size_t j = 0; j < ne; ++j) {
+            const double dg = (best.effects[j].second - start.effects[j].second) / effect_info(fit.effects[j]).step;
+            moved2 += dg * dg;
+        }
+        s0.refit_step = std::sqrt(moved2);
         // (GSL's driver returns GSL_EMAXITER with info GSL_ENOPROG when its first iteration found no step
-        // that lowers chi2)
-        s0.refit_status = status == GSL_SUCCESS                            ? "converged"
+        // that lowers chi2; on success info 1 = small step, 2 = small gradient)
+        s0.refit_status = status == GSL_SUCCESS ? (info == 1 ? "converged (small step)" : info == 2 ? "converged (small gradient)" : "converged")
                           : status == GSL_EMAXITER && info == GSL_ENOPROG ? "no step lowered chi2"
                           : status == GSL_EMAXITER                        ? "iteration limit"
-                          : status == GSL_ENOPROG                         ? "no further progress"
                                                                           : gsl_strerror(status);
         const double scale = s0.n > static_cast<int>(k) ? std::max(1.0, std::sqrt(s0.chi2 / (s0.n - static_cast<double>(k)))) : 1.0;
         for (std::size_t j = 0; j < ne; ++j)

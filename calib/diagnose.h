@@ -196,8 +196,8 @@ struct FitState {
     int n = 0, k = 0;
     int evaluations = 0;                ///< model points run to reach this state
     /// How the refit that produced this state went (refit_iterations -1: not a refit). refit_step: the
-    /// length of the fitted move from the start in the refit's scaled coordinates (log strengths, effects
-    /// in their screening steps); below kRefitStayed the refit stayed at its start (the start was the best
+    /// length of the move of the state's point (clamped to the bounds) from the refit's start, in the
+    /// refit's scaled coordinates (log strengths, effects in their screening steps); below kRefitStayed the refit stayed at its start (the start was the best
     /// point it found, e.g. a profile's best size, or no step was accepted). refit_status: GSL's, as text.
     int refit_iterations = -1;
     double refit_step = 0;

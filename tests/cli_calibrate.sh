@@ -123,6 +123,12 @@ for c in d["rounds"][0]["candidates"]:
     assert 0 <= c["p"] <= 1 and 0 <= c["p_adjusted"] <= 1 and c["rank"] in (1, 2)
 assert bool(d["found"]) == (d["conclusion"] != "no effect found"), (d["found"], d["conclusion"])
 assert set(d["initial"]["errors"]) == {"bending", "compression", "cutting"}
+# the refit record: none for the calibrated model (no refit made it), one for every round's refit
+assert "refit" in d["calibrated"] and d["calibrated"]["refit"] is None
+for r in d["rounds"]:
+    if "delta_bic" in r:
+        f = r["after"]["refit"]
+        assert f["iterations"] >= 1 and f["step"] >= 0 and f["stayed_at_start"] == (f["step"] < 1e-6) and f["status"], f
 PY
 test -s "$out/d/residual_bending.csv" && test -s "$out/d/plots/diagnosis_residual_bending.png" || fail "diagnose outputs missing"
 "$stalk" report --in "$out/d" -q && grep -q "Diagnosis" "$out/d/report.md" || fail "report lacks the diagnosis"

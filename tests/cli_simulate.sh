@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # CLI test of `stalk simulate`, `stalk convergence` and their `stalk report`: one real compression test
-# of the default specimen, its outputs checked against each other and against conservation of energy,
-# the report's plot data against curve.csv, and bad input refused with exit code 2, a message naming the
-# file, the field and the rule, and nothing left behind.
+# of the default specimen, its files checked against each other (run.json against curve.csv and
+# breaks.csv, the energy terms against their totals) and the energy balance against a bound, the
+# report's plot data against curve.csv and breaks.csv, and bad input refused with exit code 2, a message
+# naming the file, the field and the rule, and nothing left behind.
 set -euo pipefail
 stalk="$1"
 out="$(mktemp -d)"; trap 'rm -rf "$out"' EXIT
@@ -40,7 +41,8 @@ parts = ["local_damping", "viscous_damping", "bond_damping", "contact_damping", 
 assert abs(e["stored"] - (e["kinetic"] + e["bond_strain"] + e["contact_elastic"] + e["gravity_potential"])) <= 1e-9 * e["work_in"], e
 diss = sum(e[p] for p in parts)
 assert abs(diss - e["dissipated"]) <= 1e-6 * e["dissipated"], (diss, e["dissipated"])
-bal = e["work_in"] - e["stored"] - e["dissipated"] - e["initial"]
+bal = e["work_in"] - (e["stored"] - e["initial"]) - e["dissipated"]
+assert abs(bal - e["balance_error"]) <= 1e-9 * e["work_in"], (bal, e)
 assert abs(bal) <= 0.05 * e["work_in"], (bal, e)
 # breaks.csv holds every break run.json counts, and by mode
 modes = [l.rstrip("\n").split(",")[7] for l in open(os.path.join(d, "breaks.csv")) if l[0].isdigit()]
@@ -65,7 +67,7 @@ csv = [[float(v) for v in l.split(",")] for l in open(sys.argv[1]) if l[0].isdig
 dat = [[float(v) for v in l.split()] for l in open(sys.argv[2]) if not l.startswith("#")]
 assert len(csv) == len(dat) > 0, (len(csv), len(dat))
 for c, p in zip(csv, dat):
-    assert abs(p[0] - 100 * c[0]) <= 1e-9 * max(1.0, abs(p[0])) and p[1] == c[1] and p[2] == c[2] and p[4] == c[5], (c, p)
+    assert abs(p[0] - 100 * c[0]) <= 1e-9 * max(1.0, abs(p[0])) and p[1:4] == [c[1], c[2], c[4]] and p[4] == c[5], (c, p)
 print("report plot data == curve.csv:", len(dat), "rows")
 PY
 # the break map: one point per line of breaks.csv, x in mm and the angle atan2(z, y) around the axis
@@ -93,15 +95,26 @@ assert abs(r["halved"] - 0.5 * r["setting"]) <= 1e-12 * r["setting"], r
 assert r["peak_or_work"] > 0 and r["peak_or_work_halved"] > 0
 PY
 "$stalk" report --in "$out/c" -q
-grep -q "Convergence of the protocols" "$out/c/report.md" || fail "report.md lacks the convergence table"
+/usr/bin/python3 - "$out/c/convergence.md" "$out/c/report.md" <<'PY'
+import sys
+table = [l for l in open(sys.argv[1]).read().splitlines() if l.startswith("|")]
+report = open(sys.argv[2]).read()
+assert any("compression" in l for l in table), table
+assert all(l in report for l in table), "report.md lacks rows of convergence.md"
+PY
 
 # bad input: exit 2, the file, the field and the rule, no results folder
 printf '{"material": {"bond": {"youngs_modulus_Pa": -1}}}' > "$out/bad.json"
 set +e
 "$stalk" simulate --test bending --config "$out/bad.json" --out "$out/x" 2> "$out/err1"; rc1=$?
 "$stalk" report --in "$out/bad.json" 2> "$out/err2"; rc2=$?
+# a folder that looks like a simulate folder but whose run.json lacks the results: exit 2, run.json named
+mkdir "$out/y" && cp "$out/s/curve.csv" "$out/s/breaks.csv" "$out/y/" && printf '{"test": "compression"}' > "$out/y/run.json"
+"$stalk" report --in "$out/y" 2> "$out/err3"; rc3=$?
 set -e
-[ $rc1 -eq 2 ] && grep -q "bad.json" "$out/err1" && grep -q "youngs_modulus" "$out/err1" || fail "negative modulus: rc $rc1 $(cat "$out/err1")"
-test ! -e "$out/x" || fail "a refused simulate left $out/x behind"
+[ $rc1 -eq 2 ] && grep -q "bad.json: /material/bond/youngs_modulus_Pa must be > 0" "$out/err1" || fail "negative modulus: rc $rc1 $(cat "$out/err1")"
+stray=$(ls -A "$out" | grep '^x' || true)
+[ -z "$stray" ] || fail "a refused simulate left $stray behind"
 [ $rc2 -eq 2 ] && grep -q "not a directory" "$out/err2" || fail "report of a file: rc $rc2 $(cat "$out/err2")"
+[ $rc3 -eq 2 ] && grep -q "y/run.json: not a run.json of stalk simulate" "$out/err3" || fail "report of a bad run.json: rc $rc3 $(cat "$out/err3")"
 echo "cli_simulate: all checks passed"
