@@ -5,6 +5,7 @@
 #include "calib/diagnose.h"
 #include "calib/measured_data.h"
 #include "core/csv_table.h"
+#include "core/timoshenko_bond.h"
 #include "uq/h5_store.h"
 
 #include <nlohmann/json.hpp>
@@ -188,7 +189,8 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
     // angle around it, atan2(z, y) (90 degrees = the top, where the anvil, the upper plate and the knife come
     // from); the crack pattern the seed paper compares by eye (crushed section, vertical and horizontal
     // breaks in compression, a straight or an L-shaped cut)
-    const std::vector<std::string> modes{"compression", "tension", "shear", "initial"};
+    std::vector<std::string> modes;  // the names breaks.csv writes, in the plot's order 0-3
+    for (BreakMode m : {BreakMode::Compression, BreakMode::Tension, BreakMode::Shear, BreakMode::Initial}) modes.push_back(to_string(m));
     std::vector<std::vector<double>> brk;
     {
         const fs::path bf = dir / "breaks.csv";
@@ -204,9 +206,8 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
                 header = true;
                 continue;
             }
-            std::vector<std::string> c;
-            std::istringstream ls(line);
-            for (std::string v; std::getline(ls, v, ',');) c.push_back(v);
+            if (line.back() == '\r') line.pop_back();
+            const std::vector<std::string> c = split_commas(line);
             const auto m = c.size() == 9 ? std::find(modes.begin(), modes.end(), c[7]) : modes.end();
             double x = 0, y = 0, z = 0, time = 0;
             bool numbers = m != modes.end();

@@ -9,7 +9,6 @@
 #include <stdexcept>
 
 namespace stalk {
-namespace {
 
 std::vector<std::string> split_commas(const std::string& line) {
     std::vector<std::string> out;
@@ -19,6 +18,8 @@ std::vector<std::string> split_commas(const std::string& line) {
     if (!line.empty() && line.back() == ',') out.emplace_back();
     return out;
 }
+
+namespace {
 
 void strip_cr(std::string& s) {
     if (!s.empty() && s.back() == '\r') s.pop_back();

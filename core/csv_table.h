@@ -22,6 +22,9 @@ struct CsvTable {
 void write_csv(const std::filesystem::path& file, const CsvTable& table,
                const std::vector<std::string>& comment_lines = {});
 
+/// The cells of one CSV line (no quoting; a trailing comma gives an empty last cell).
+std::vector<std::string> split_commas(const std::string& line);
+
 /// Read a file written by write_csv (lines starting with '#' and blank lines are skipped;
 /// the first remaining line is the header). Throws std::runtime_error on malformed input.
 CsvTable read_csv(const std::filesystem::path& file);
