@@ -152,7 +152,14 @@ Plot strength_distribution_plot(const fs::path& plots) {
 /// breaks by mode, the qualitative measures.
 void simulate_report(const fs::path& dir, const json& run, const fs::path& plots, std::ostringstream& md, std::vector<Plot>& out) {
     const std::string test = run.at("test").get<std::string>();
-    const CsvTable t = read_csv(dir / "curve.csv");
+    // a curve.csv that read_csv refuses (its file and line in the message) is bad input: exit 2
+    const CsvTable t = [&] {
+        try {
+            return read_csv(dir / "curve.csv");
+        } catch (const std::runtime_error& e) {
+            throw std::invalid_argument(std::string(e.what()) + " (not a curve.csv of stalk simulate)");
+        }
+    }();
     auto col = [&](const std::string& name) {
         for (std::size_t k = 0; k < t.columns.size(); ++k)
             if (t.columns[k] == name) return k;

@@ -111,10 +111,15 @@ set +e
 # a folder that looks like a simulate folder but whose run.json lacks the results: exit 2, run.json named
 mkdir "$out/y" && cp "$out/s/curve.csv" "$out/s/breaks.csv" "$out/y/" && printf '{"test": "compression"}' > "$out/y/run.json"
 "$stalk" report --in "$out/y" 2> "$out/err3"; rc3=$?
+# a simulate folder whose curve.csv has a row that is not numbers: exit 2, curve.csv and the line named
+mkdir "$out/z" && cp "$out/s/run.json" "$out/s/breaks.csv" "$out/z/" && sed '5s/^[^,]*,/oops,/' "$out/s/curve.csv" > "$out/z/curve.csv"
+"$stalk" report --in "$out/z" 2> "$out/err4"; rc4=$?
 set -e
 [ $rc1 -eq 2 ] && grep -q "bad.json: /material/bond/youngs_modulus_Pa must be > 0" "$out/err1" || fail "negative modulus: rc $rc1 $(cat "$out/err1")"
 stray=$(ls -A "$out" | grep '^x' || true)
 [ -z "$stray" ] || fail "a refused simulate left $stray behind"
 [ $rc2 -eq 2 ] && grep -q "not a directory" "$out/err2" || fail "report of a file: rc $rc2 $(cat "$out/err2")"
 [ $rc3 -eq 2 ] && grep -q "y/run.json: not a run.json of stalk simulate" "$out/err3" || fail "report of a bad run.json: rc $rc3 $(cat "$out/err3")"
+[ $rc4 -eq 2 ] && grep -q "z/curve.csv' line 5" "$out/err4" || fail "report of a malformed curve.csv: rc $rc4 $(cat "$out/err4")"
+[ ! -e "$out/z/report.md" ] || fail "a refused report wrote z/report.md"
 echo "cli_simulate: all checks passed"
