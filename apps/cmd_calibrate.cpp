@@ -76,8 +76,7 @@ json results_json(const CalibrationResult& r, const StudyConfig& cfg, const Meas
     json hist = json::array();
     for (const Evaluation& e : r.history) hist.push_back(to_json(e));
     const Evaluation& b = r.best;
-    json best = {{"S_C_Pa", b.params.at(0)}, {"S_T_Pa", b.params.at(1)}, {"S_S_Pa", b.params.at(2)}};
-    if (b.params.size() > 3) best["E_Pa"] = b.params[3];
+    const json best = parameters_json(cfg.calibration.space, b.params);
     return {{"schema_version", kSchemaVersion},
             {"program_version", STALK_VERSION},
             {"command", a.command},
@@ -180,11 +179,17 @@ CalibrationResult calibrate_into(const fs::path& dir, const StudyConfig& cfg, co
     return r;
 }
 
-void print_result(const CalibrationResult& r, double cov, const fs::path& dir) {
+void print_result(const CalibrationResult& r, double cov, const fs::path& dir, const ParameterSpace& space) {
     const Evaluation& b = r.best;
-    std::printf("CoV %.2f: S_C %.4g MPa, S_T %.4g MPa, S_S %.4g MPa, J %.4g (bending %.4f, compression %.4f, cutting %.3f sd,"
+    std::string more;  // the fitted modulus and softening, when fitted
+    char buf[64];
+    if (const int k = space.modulus_index(); k >= 0 && static_cast<std::size_t>(k) < b.params.size())
+        std::snprintf(buf, sizeof buf, ", E %.4g MPa", b.params[static_cast<std::size_t>(k)] / 1e6), more += buf;
+    if (const int k = space.softening_index(); k >= 0 && static_cast<std::size_t>(k) < b.params.size())
+        std::snprintf(buf, sizeof buf, ", softening %.4g", b.params[static_cast<std::size_t>(k)]), more += buf;
+    std::printf("CoV %.2f: S_C %.4g MPa, S_T %.4g MPa, S_S %.4g MPa%s, J %.4g (bending %.4f, compression %.4f, cutting %.3f sd,"
                 " W %.3g J); NLopt %s; %d evaluations (+%d replayed) in %s%s -> %s\n",
-                cov, b.params[0] / 1e6, b.params[1] / 1e6, b.params[2] / 1e6, b.objective, b.bending.error,
+                cov, b.params[0] / 1e6, b.params[1] / 1e6, b.params[2] / 1e6, more.c_str(), b.objective, b.bending.error,
                 b.compression.error, b.cutting.error, b.cutting.work_mean, r.nlopt_message.c_str(), r.evaluations,
                 r.replayed, hms(r.wall_seconds).c_str(), r.interrupted ? " (INTERRUPTED: rerun with --resume)" : "",
                 dir.c_str());
@@ -204,7 +209,7 @@ int cmd_calibrate(const CalibrateArgs& a) {
     if (!(cov >= 0 && cov <= 1)) throw std::invalid_argument("--cov must be in [0, 1] (got " + std::to_string(cov) + ")");
     const MeasuredSet meas = measured_for(a, cfg);
     const CalibrationResult r = calibrate_into(a.out, cfg, meas, cov, a);
-    print_result(r, cov, a.out);
+    print_result(r, cov, a.out, cfg.calibration.space);
     return r.interrupted ? 130 : 0;
 }
 
@@ -227,7 +232,9 @@ int cmd_study(const CalibrateArgs& a) {
         for (const StudyRow& r : s.rows)
             rows.push_back({{"cov", r.cov}, {"results", (fs::path(a.out) / ("cov_" + std::to_string(r.cov).substr(0, 4)) / "results.json").string()},
                             {"S_C_Pa", r.calibration.best.params[0]}, {"S_T_Pa", r.calibration.best.params[1]},
-                            {"S_S_Pa", r.calibration.best.params[2]}, {"objective", r.calibration.best.objective},
+                            {"S_S_Pa", r.calibration.best.params[2]},
+                            {"parameters", parameters_json(cfg.calibration.space, r.calibration.best.params)},
+                            {"objective", r.calibration.best.objective},
                             {"bending", outcome_summary(r.calibration.best.bending)},
                             {"compression", outcome_summary(r.calibration.best.compression)},
                             {"cutting", outcome_summary(r.calibration.best.cutting)},
@@ -249,7 +256,7 @@ int cmd_study(const CalibrateArgs& a) {
         row.calibration = calibrate_into(dir, cfg, meas, cov, a);
         if (meas.cutting_work && row.calibration.best.cutting.enabled)
             row.cutting_within_sd = std::abs(row.calibration.best.cutting.work_mean - meas.cutting_work->mean) <= meas.cutting_work->sd;
-        print_result(row.calibration, cov, dir);
+        print_result(row.calibration, cov, dir, cfg.calibration.space);
         s.rows.push_back(row);
         write_tables();
         if (row.calibration.interrupted) return 130;

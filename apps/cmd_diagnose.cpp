@@ -179,9 +179,8 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         fs::path file;
         const json r = read_results(a.from, file);
         cfg = a.config.empty() ? config_from_json(r.at("inputs").at("config"), file.string() + " /inputs/config") : load_config(a.config);
-        const json& p = r.at("best").at("parameters");
-        params = {p.at("S_C_Pa").get<double>(), p.at("S_T_Pa").get<double>(), p.at("S_S_Pa").get<double>()};
-        if (p.contains("E_Pa")) params.push_back(p.at("E_Pa").get<double>());
+        // the parameters the configuration fits (/calibration/fit_modulus, fit_softening), by name
+        params = parameters_from_json(r.at("best").at("parameters"), cfg.calibration.space, file.string() + ": /best/parameters");
         cov = r.at("cov").get<double>();
         if (a.cov && std::abs(*a.cov - cov) > 1e-12)
             throw UsageError("--cov " + std::to_string(*a.cov) + " differs from the calibration's CoV " + std::to_string(cov) + " in " + file.string());
@@ -207,7 +206,8 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         const CalibrationResult r = calibrate(lab, meas, o, &log);
         if (r.interrupted) throw Cancelled{};  // nothing written: the folder is removed
         params = r.best.params;
-        calibration = {{"parameters_Pa", params}, {"objective", r.best.objective}, {"evaluations", r.evaluations},
+        calibration = {{"parameters_Pa", params}, {"parameters", parameters_json(o.space, params)},
+                       {"objective", r.best.objective}, {"evaluations", r.evaluations},
                        {"nlopt", r.nlopt_message}, {"history", "calibration_history.jsonl"}};
     }
     align_protocols(lab, meas);
@@ -219,7 +219,7 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     for (double p : params) theta0.push_back(std::log(p));
     if (theta0.size() != model.theta_names.size())
         throw UsageError(source + ": " + std::to_string(theta0.size()) + " calibrated parameters but the configuration fits " +
-                         std::to_string(model.theta_names.size()) + " (/calibration/fit_modulus)");
+                         std::to_string(model.theta_names.size()) + " (/calibration/fit_modulus, fit_softening)");
     const auto say = [&](const std::string& s) {
         if (!a.quiet) std::fprintf(stderr, "%s\n", s.c_str());
     };
@@ -228,7 +228,8 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     j["schema_version"] = "stalk-diagnosis/1";
     j["program_version"] = STALK_VERSION;
     j["command"] = a.command;
-    j["inputs"] = {{"source", source}, {"cov", cov}, {"parameters_Pa", params}, {"config", to_json(cfg)},
+    j["inputs"] = {{"source", source}, {"cov", cov}, {"parameters_Pa", params},
+                   {"parameters", parameters_json(cfg.calibration.space, params)}, {"config", to_json(cfg)},
                    {"measurements", {{"name", meas.name}, {"path", meas_path}}}, {"calibration", calibration}};
     write_file_atomically(out.tmp() / "diagnosis.json", [&](std::ostream& os) { os << j.dump(2) << '\n'; });
     for (const char* t : {"bending", "compression"})

@@ -73,20 +73,22 @@ int cmd_ensemble(const EnsembleArgs& a) {
                                cfg.material.strength.mean_shear};
     double cov = cfg.material.strength.cov_tensile;
     std::string source = a.config.empty() ? "defaults" : a.config;
+    ParameterSpace layout;  // S_C, S_T, S_S: the config's own softening and modulus stand
     if (!a.from.empty()) {
         std::ifstream in(a.from);
         if (!in) throw std::invalid_argument("--from " + a.from + ": cannot read the calibration results");
         const json r = json::parse(in);
         if (r.value("schema_version", "") != "stalk-calibration-results/1")
             throw std::invalid_argument(a.from + ": /schema_version must be stalk-calibration-results/1");
+        // whatever the calibration fitted (E_Pa, softening when present), by name
         const json& p = r.at("best").at("parameters");
-        params = {p.at("S_C_Pa"), p.at("S_T_Pa"), p.at("S_S_Pa")};
-        if (p.contains("E_Pa")) params.push_back(p.at("E_Pa"));
+        layout = parameter_layout(p, a.from + ": /best/parameters");
+        params = parameters_from_json(p, layout, a.from + ": /best/parameters");
         cov = r.at("cov");
         source = a.from;
     }
     if (a.cov) cov = *a.cov;
-    const MaterialSpec mat = material_at(lab, params, cov);
+    const MaterialSpec mat = material_at(lab, params, cov, layout);
     EnsembleOptions o;
     o.members = a.members;
     o.base_seed = a.base_seed;
@@ -98,6 +100,8 @@ int cmd_ensemble(const EnsembleArgs& a) {
         std::fprintf(stderr, "ensemble: %d members x %d tests at S_C/S_T/S_S = %.4g/%.4g/%.4g MPa, CoV %.2f (from %s) on %d rank(s)...\n",
                      o.members, int(o.bending) + int(o.compression) + int(o.cutting), params[0] / 1e6, params[1] / 1e6,
                      params[2] / 1e6, cov, source.c_str(), mpi_size());
+    if (!a.quiet && mpi_rank() == 0 && layout.size() > 3)
+        std::fprintf(stderr, "ensemble: and %s\n", parameters_json(layout, params).dump().c_str());
     if (!a.quiet && mpi_rank() == 0 && cov == 0)
         std::fprintf(stderr, "ensemble: note: at CoV 0 every seed draws the same strengths, so all members are one specimen "
                              "and the bands have no width (give --cov or --from a calibration at CoV > 0)\n");
@@ -107,7 +111,8 @@ int cmd_ensemble(const EnsembleArgs& a) {
     if (mpi_rank() != 0) return 0;
     const ScatterReport sc = scatter_test(r, meas);
     fs::create_directories(a.out);
-    json inputs = {{"config", to_json(cfg)}, {"parameters_Pa", params}, {"cov", cov}, {"source", source},
+    json inputs = {{"config", to_json(cfg)}, {"parameters_Pa", params}, {"parameters", parameters_json(layout, params)},
+                   {"cov", cov}, {"source", source},
                    {"measurements", meas.name},
                    {"measurements_path", a.measurements.empty() ? cfg.measurements : a.measurements}, {"command", a.command}, {"program_version", STALK_VERSION}};
     // Both files are written in full (each fsync'ed) under staging names first and then renamed into

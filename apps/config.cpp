@@ -445,6 +445,9 @@ StudyConfig config_from_json(const json& j, const std::string& file) {
         s.boolean("fit_modulus", o.space.fit_modulus);
         s.number("modulus_min_Pa", o.space.modulus_min);
         s.number("modulus_max_Pa", o.space.modulus_max);
+        s.boolean("fit_softening", o.space.fit_softening);
+        s.number("softening_min", o.space.softening_min);
+        s.number("softening_max", o.space.softening_max);
         s.string("global_algorithm", o.optimiser.global_algorithm);
         s.integer("global_evaluations", o.optimiser.global_evaluations);
         s.string("local_algorithm", o.optimiser.local_algorithm);
@@ -615,6 +618,9 @@ json to_json(const StudyConfig& c) {
                         {"fit_modulus", ca.space.fit_modulus},
                         {"modulus_min_Pa", ca.space.modulus_min},
                         {"modulus_max_Pa", ca.space.modulus_max},
+                        {"fit_softening", ca.space.fit_softening},
+                        {"softening_min", ca.space.softening_min},
+                        {"softening_max", ca.space.softening_max},
                         {"global_algorithm", ca.optimiser.global_algorithm},
                         {"global_evaluations", ca.optimiser.global_evaluations},
                         {"local_algorithm", ca.optimiser.local_algorithm},

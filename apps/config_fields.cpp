@@ -66,6 +66,8 @@ const std::vector<std::pair<std::string, std::string>>& core_field_table() {
             {"calibration.strength_max_Pa", "/calibration/strength_max_Pa"},
             {"calibration.modulus_min_Pa", "/calibration/modulus_min_Pa"},
             {"calibration.modulus_max_Pa", "/calibration/modulus_max_Pa"},
+            {"calibration.softening_min", "/calibration/softening_min"},
+            {"calibration.softening_max", "/calibration/softening_max"},
             {"calibration.global_algorithm", "/calibration/global_algorithm"},
             {"calibration.local_algorithm", "/calibration/local_algorithm"},
             {"calibration.global_evaluations", "/calibration/global_evaluations"},

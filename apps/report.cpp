@@ -338,9 +338,14 @@ int cmd_report(const ReportArgs& a) {
         const json r = read_json(dir / "results.json");
         const json& p = r.at("best").at("parameters");
         md << "## Calibration at CoV " << r.at("cov").get<double>() << "\n\n";
-        md << "| S_C [MPa] | S_T [MPa] | S_S [MPa] | objective J | NLopt | evaluations |\n|---|---|---|---|---|---|\n";
+        const bool e = p.contains("E_Pa"), sft = p.contains("softening");  // fitted as well
+        md << "| S_C [MPa] | S_T [MPa] | S_S [MPa] | " << (e ? "E [MPa] | " : "") << (sft ? "softening [-] | " : "")
+           << "objective J | NLopt | evaluations |\n|---|---|---|---|---|---|" << (e ? "---|" : "") << (sft ? "---|" : "") << "\n";
         md << "| " << p.at("S_C_Pa").get<double>() / 1e6 << " | " << p.at("S_T_Pa").get<double>() / 1e6 << " | "
-           << p.at("S_S_Pa").get<double>() / 1e6 << " | " << r.at("best").at("objective").get<double>() << " | "
+           << p.at("S_S_Pa").get<double>() / 1e6 << " | ";
+        if (e) md << p.at("E_Pa").get<double>() / 1e6 << " | ";
+        if (sft) md << p.at("softening").get<double>() << " | ";
+        md << r.at("best").at("objective").get<double>() << " | "
            << r.at("nlopt").at("message").get<std::string>() << " | " << r.at("evaluations").get<int>() + r.at("replayed").get<int>() << " |\n\n";
         for (const char* t : {"bending", "compression"}) fit_plot(dir, plots, t, "", list);
         list.push_back(convergence_plot(r, plots, ""));

@@ -5,6 +5,7 @@
 #include <nlopt.hpp>
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -56,6 +57,73 @@ void validate(const ParameterSpace& p) {
     if (!(p.strength_max > p.strength_min)) fail_field("calibration.strength_max_Pa", "> strength_min_Pa", p.strength_max);
     require_positive("calibration.modulus_min_Pa", p.modulus_min);
     if (!(p.modulus_max > p.modulus_min)) fail_field("calibration.modulus_max_Pa", "> modulus_min_Pa", p.modulus_max);
+    // log scale: s = 0 (brittle) is not a point of it; 0.1 is brittle to 10 % of the fracture energy
+    require_positive("calibration.softening_min", p.softening_min);
+    if (!(p.softening_max > p.softening_min && std::isfinite(p.softening_max)))
+        fail_field("calibration.softening_max", "> softening_min and finite", p.softening_max);
+}
+
+std::vector<std::string> ParameterSpace::names() const {
+    std::vector<std::string> n{"S_C_Pa", "S_T_Pa", "S_S_Pa"};
+    if (fit_modulus) n.push_back("E_Pa");
+    if (fit_softening) n.push_back("softening");
+    return n;
+}
+
+std::vector<double> ParameterSpace::lower() const {
+    std::vector<double> v(3, std::log(strength_min));
+    if (fit_modulus) v.push_back(std::log(modulus_min));
+    if (fit_softening) v.push_back(std::log(softening_min));
+    return v;
+}
+
+std::vector<double> ParameterSpace::upper() const {
+    std::vector<double> v(3, std::log(strength_max));
+    if (fit_modulus) v.push_back(std::log(modulus_max));
+    if (fit_softening) v.push_back(std::log(softening_max));
+    return v;
+}
+
+nlohmann::json parameters_json(const ParameterSpace& space, const std::vector<double>& params) {
+    const std::vector<std::string> n = space.names();
+    if (params.size() != n.size())
+        throw std::invalid_argument("parameters_json: " + std::to_string(params.size()) + " values for " +
+                                    std::to_string(n.size()) + " parameters");
+    nlohmann::json j = nlohmann::json::object();
+    for (std::size_t k = 0; k < n.size(); ++k) j[n[k]] = params[k];
+    return j;
+}
+
+ParameterSpace parameter_layout(const nlohmann::json& parameters, const std::string& where) {
+    if (!parameters.is_object()) throw std::invalid_argument(where + ": must be an object of parameters");
+    ParameterSpace s;
+    s.fit_modulus = parameters.contains("E_Pa");
+    s.fit_softening = parameters.contains("softening");
+    for (const auto& [key, value] : parameters.items()) {
+        const std::vector<std::string> n = s.names();
+        if (std::find(n.begin(), n.end(), key) == n.end())
+            throw std::invalid_argument(where + "/" + key + ": not a calibrated parameter (known: S_C_Pa, S_T_Pa, S_S_Pa, E_Pa, softening)");
+        (void)value;
+    }
+    return s;
+}
+
+std::vector<double> parameters_from_json(const nlohmann::json& parameters, const ParameterSpace& layout,
+                                         const std::string& where) {
+    std::vector<double> v;
+    for (const std::string& n : layout.names()) {
+        if (!parameters.contains(n))
+            throw std::invalid_argument(where + "/" + n + ": missing (the configuration fits " + std::to_string(layout.size()) +
+                                        " parameters: /calibration/fit_modulus, fit_softening)");
+        const nlohmann::json& x = parameters.at(n);
+        if (!x.is_number() || !(x.get<double>() > 0) || !std::isfinite(x.get<double>()))
+            throw std::invalid_argument(where + "/" + n + ": must be a number > 0 (got " + x.dump() + ")");
+        v.push_back(x.get<double>());
+    }
+    if (parameters.size() != v.size())
+        throw std::invalid_argument(where + ": holds " + std::to_string(parameters.size()) + " parameters but the configuration fits " +
+                                    std::to_string(v.size()) + " (/calibration/fit_modulus, fit_softening)");
+    return v;
 }
 
 void validate(const OptimiserOptions& o) {
@@ -92,17 +160,27 @@ void align_protocols(LabSetup& lab, const MeasuredSet& meas) {
         lab.bending.unload = std::any_of(meas.bending->branch.begin(), meas.bending->branch.end(), [](int b) { return b == 1; });
 }
 
-MaterialSpec material_at(const LabSetup& lab, const std::vector<double>& params, double cov) {
+MaterialSpec material_at(const LabSetup& lab, const std::vector<double>& params, double cov, const ParameterSpace& space) {
+    if (params.size() != space.size())
+        throw std::invalid_argument("material_at: " + std::to_string(params.size()) + " parameters for a space of " +
+                                    std::to_string(space.size()));
     MaterialSpec m = lab.material;
-    m.strength.mean_compressive = params.at(0);
-    m.strength.mean_tensile = params.at(1);
-    m.strength.mean_shear = params.at(2);
+    m.strength.mean_compressive = params[0];
+    m.strength.mean_tensile = params[1];
+    m.strength.mean_shear = params[2];
     m.strength.cov_compressive = m.strength.cov_tensile = m.strength.cov_shear = cov;
-    if (params.size() > 3) {
-        m.bond.youngs_modulus = params[3];
-        m.particle.youngs_modulus = params[3];
+    if (const int k = space.modulus_index(); k >= 0) {
+        m.bond.youngs_modulus = params[static_cast<std::size_t>(k)];
+        m.particle.youngs_modulus = params[static_cast<std::size_t>(k)];
     }
+    if (const int k = space.softening_index(); k >= 0) m.bond.softening = params[static_cast<std::size_t>(k)];
     return m;
+}
+
+MaterialSpec material_at(const LabSetup& lab, const std::vector<double>& params, double cov) {
+    ParameterSpace s;
+    s.fit_modulus = params.size() > 3;
+    return material_at(lab, params, cov, s);
 }
 
 ModelRuns run_model(const LabSetup& lab, const MaterialSpec& mat, const std::vector<std::uint64_t>& seeds,
@@ -328,9 +406,8 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
     const MeasuredSet fit = fit_window(meas, opt.objective);
     const auto t0 = std::chrono::steady_clock::now();
     CalibrationResult res;
-    const unsigned n = opt.space.fit_modulus ? 4u : 3u;
-    std::vector<double> lo(n, std::log(opt.space.strength_min)), hi(n, std::log(opt.space.strength_max));
-    if (opt.space.fit_modulus) lo[3] = std::log(opt.space.modulus_min), hi[3] = std::log(opt.space.modulus_max);
+    const unsigned n = static_cast<unsigned>(opt.space.size());
+    const std::vector<double> lo = opt.space.lower(), hi = opt.space.upper();
     bool have_best = false;
     std::string stage;
     const bool bend = meas.bending.has_value(), comp = meas.compression.has_value(), cut = meas.cutting_work.has_value();
@@ -345,7 +422,7 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
             const auto ts = std::chrono::steady_clock::now();
             std::vector<double> params(theta.size());
             for (std::size_t k = 0; k < theta.size(); ++k) params[k] = std::exp(theta[k]);
-            const ModelRuns runs = run_model(lab, material_at(lab, params, opt.cov), opt.objective.seeds, bend, comp, cut);
+            const ModelRuns runs = run_model(lab, material_at(lab, params, opt.cov, opt.space), opt.objective.seeds, bend, comp, cut);
             e = score(runs, fit, opt.objective);
             e.theta = theta;
             e.params = params;
@@ -370,7 +447,10 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
     x[0] = std::log(lab.material.strength.mean_compressive);
     x[1] = std::log(lab.material.strength.mean_tensile);
     x[2] = std::log(lab.material.strength.mean_shear);
-    if (n == 4) x[3] = std::log(lab.material.bond.youngs_modulus);
+    if (const int k = opt.space.modulus_index(); k >= 0) x[static_cast<std::size_t>(k)] = std::log(lab.material.bond.youngs_modulus);
+    // a brittle start (s = 0) starts at the lower bound
+    if (const int k = opt.space.softening_index(); k >= 0)
+        x[static_cast<std::size_t>(k)] = std::log(std::max(lab.material.bond.softening, opt.space.softening_min));
     for (unsigned k = 0; k < n; ++k) x[k] = std::clamp(x[k], lo[k], hi[k]);
 
     auto run_stage = [&](const std::string& name, const std::string& algo, int budget, bool local) {
@@ -419,7 +499,7 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
     run_stage("global", opt.optimiser.global_algorithm, opt.optimiser.global_evaluations, false);
     if (!res.interrupted) run_stage("local", opt.optimiser.local_algorithm, opt.optimiser.local_evaluations, true);
     if (!have_best) throw Cancelled{};  // cancelled inside the first evaluation: nothing to report or keep
-    res.best_material = material_at(lab, res.best.params, opt.cov);
+    res.best_material = material_at(lab, res.best.params, opt.cov, opt.space);
     res.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return res;
 }

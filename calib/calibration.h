@@ -1,6 +1,6 @@
 // Recalibration of the mean bond strengths for one CoV against all three tests (issue 4).
 //
-// theta = natural logs of (S_C, S_T, S_S [, E]); bounds in log space. objective(theta):
+// theta = natural logs of (S_C, S_T, S_S [, E] [, s]); bounds in log space (ParameterSpace). objective(theta):
 //   for each enabled test and each seed of a FIXED seed set (common random numbers):
 //       build specimen(seed) -> run the virtual test -> simulated curve / cutting work
 //   e_bending, e_compression = NRMSE of the seed-mean curve on the measured grid (curve_metrics.h)
@@ -64,7 +64,29 @@ struct ParameterSpace {
     double strength_max = 500e6;  ///< upper bound [Pa] (rind tensile strength 80-178 MPa, physics.md §5)
     bool fit_modulus = false;     ///< also fit the bond Young's modulus E
     double modulus_min = 0.2e9, modulus_max = 20e9;  ///< bounds of E [Pa] (rind 0.98-16 GPa)
+    /// also fit the bonds' softening s (/material/bond/softening: damage after the strength, fracture
+    /// energy (1 + s) x the brittle bond's), on a log scale between these bounds [-]
+    bool fit_softening = false;
+    double softening_min = 0.1, softening_max = 30.0;
+
+    /// The parameter vector: S_C, S_T, S_S [Pa], then E [Pa] if fit_modulus, then s [-] if fit_softening.
+    std::size_t size() const { return 3u + (fit_modulus ? 1u : 0u) + (fit_softening ? 1u : 0u); }
+    int modulus_index() const { return fit_modulus ? 3 : -1; }
+    int softening_index() const { return fit_softening ? (fit_modulus ? 4 : 3) : -1; }
+    /// names as results.json writes them: S_C_Pa, S_T_Pa, S_S_Pa [, E_Pa] [, softening]
+    std::vector<std::string> names() const;
+    /// log-parameter bounds, in the order of the vector
+    std::vector<double> lower() const;
+    std::vector<double> upper() const;
 };
+
+/// {name: value} of a parameter vector laid out as `space` says (results.json's /best/parameters).
+nlohmann::json parameters_json(const ParameterSpace& space, const std::vector<double>& params);
+/// The layout of a /best/parameters object (E_Pa and softening present or not; the bounds are the
+/// defaults') and its vector. Unknown keys or a missing strength are refused, naming `where`.
+ParameterSpace parameter_layout(const nlohmann::json& parameters, const std::string& where);
+std::vector<double> parameters_from_json(const nlohmann::json& parameters, const ParameterSpace& layout,
+                                         const std::string& where);
 
 struct OptimiserOptions {
     std::string global_algorithm = "GN_DIRECT_L";  ///< NLopt name; "" = no global stage
@@ -157,7 +179,9 @@ struct CalibrationResult {
 CalibrationResult calibrate(const LabSetup& lab, const MeasuredSet& meas, const CalibrationOptions& opt,
                             EvaluationLog* log);
 
-/// Material with the parameters of theta applied (and the CoV of the options).
+/// Material with the parameters applied (and the CoV): params laid out as `space` says.
+MaterialSpec material_at(const LabSetup& lab, const std::vector<double>& params, double cov, const ParameterSpace& space);
+/// The same with params = S_C, S_T, S_S [, E] (no softening).
 MaterialSpec material_at(const LabSetup& lab, const std::vector<double>& params, double cov);
 
 }  // namespace stalk

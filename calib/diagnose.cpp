@@ -434,6 +434,12 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         pool = effect_library();
     else
         for (const std::string& c : opt.candidates) pool.push_back(effect_info(c));
+    for (const std::string& f : model.fitted_effects) {
+        const auto it = std::find_if(pool.begin(), pool.end(), [&](const EffectInfo& e) { return e.name == f; });
+        if (it == pool.end()) continue;
+        pool.erase(it);
+        if (progress) progress("diagnose: " + f + " is a fitted parameter of the calibration, not screened as an effect");
+    }
 
     Context ctx{model, rows, opt, {}, {}, {}, {}, 0, progress};
     ctx.ym = Eigen::Map<const Eigen::VectorXd>(rows.measured.data(), static_cast<Eigen::Index>(rows.size()));

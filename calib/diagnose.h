@@ -101,9 +101,12 @@ struct DiagnosisModel {
     /// Cutting specimens per seed the model runs (lab_model's cutting_seeds); diagnose() refuses options
     /// whose DiagnoseOptions::cutting_seeds differ, so that diagnosis.json states what was run.
     int cutting_seeds = 1;
+    /// Effects of the library that a parameter of theta already is (lab_model: softening when the
+    /// calibration fits it): not screened, since the fitted value would overwrite the effect's.
+    std::vector<std::string> fitted_effects;
 };
 
-/// The virtual laboratory as a DiagnosisModel: theta = log(S_C, S_T, S_S [, E]) at `cov`; all
+/// The virtual laboratory as a DiagnosisModel: theta = log(S_C, S_T, S_S [, E] [, s]) at `cov`; all
 /// points x tests x seeds of a batch run in one OpenMP loop, each simulation single-threaded.
 /// cutting_seeds (DiagnoseOptions::cutting_seeds): each seed's cutting work is the mean over that many
 /// specimens, cutting_specimen_seed(seed, k) for k = 0 .. cutting_seeds - 1, summed in that order.

@@ -59,13 +59,13 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
     DiagnosisModel m;
     m.cutting_seeds = cutting_seeds;
     m.theta_names = {"log_S_C", "log_S_T", "log_S_S"};
-    m.theta_lower.assign(3, std::log(space.strength_min));
-    m.theta_upper.assign(3, std::log(space.strength_max));
-    if (space.fit_modulus) {
-        m.theta_names.push_back("log_E");
-        m.theta_lower.push_back(std::log(space.modulus_min));
-        m.theta_upper.push_back(std::log(space.modulus_max));
+    if (space.fit_modulus) m.theta_names.push_back("log_E");
+    if (space.fit_softening) {
+        m.theta_names.push_back("log_softening");
+        m.fitted_effects.push_back("softening");
     }
+    m.theta_lower = space.lower();
+    m.theta_upper = space.upper();
     const bool bend = rows.has("bending"), comp = rows.has("compression"), cut = rows.has("cutting");
     Curve bend_grid, comp_grid;
     if (bend) bend_grid = measured_curve(*meas.bending, meas.specimen.diameter_m);
@@ -82,7 +82,7 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
             for (const auto& [name, g] : points[p].effects) apply_effect(labs[p], name, g);
             std::vector<double> params;
             for (double t : points[p].theta) params.push_back(std::exp(t));
-            mats[p] = material_at(labs[p], params, cov);
+            mats[p] = material_at(labs[p], params, cov, space);
             labs[p].run.progress = nullptr;
             labs[p].run.vtk_dir.clear();
         }

@@ -6,6 +6,7 @@
 
 #include "tests/temp_dir.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -87,6 +88,59 @@ TEST_CASE("calibration fits synthetic measurements from a distant start and reco
     CHECK(j_s_up < 0.1);
 }
 
+TEST_CASE("calibration fits the bonds' softening together with the strengths", "[calibration][slow]") {
+    // Data: the model at the truth with softening s = 3 (fracture energy 4x the brittle bond's) on the
+    // calibration's own seeds, so the truth is an exact zero of J; longer strokes than the strength
+    // test's (12 mm, 60 %), so that the curves go past their peaks where softening acts. The
+    // calibration starts at the true strengths and s = 1.5 and fits all four (log scale).
+    constexpr double kSoftening = 3.0, kStart = 1.5;
+    LabSetup truth_lab = small_lab();
+    truth_lab.material.bond.softening = kSoftening;
+    const MeasuredSet meas = synthetic_measurements(truth_lab, kTruth, kCov, {1, 2}, 0.012, 0.6);
+    LabSetup lab = lab_started_at(kTruth);
+    lab.material.bond.softening = kStart;
+    CalibrationOptions o = small_options();
+    o.space.fit_softening = true;
+    o.optimiser.local_evaluations = 40;
+    REQUIRE(o.space.size() == 4);
+    REQUIRE(o.space.softening_index() == 3);
+    REQUIRE(o.space.names().back() == "softening");
+    const CalibrationResult r = calibrate(lab, meas, o, nullptr);
+    REQUIRE(r.best.params.size() == 4);
+    INFO("best S_C " << r.best.params[0] / 1e6 << " S_T " << r.best.params[1] / 1e6 << " S_S " << r.best.params[2] / 1e6
+                     << " MPa, softening " << r.best.params[3] << ", J = " << r.best.objective << " (start "
+                     << r.history.front().objective << ") after " << r.evaluations << " evaluations");
+    CHECK(r.history.front().params[3] == Approx(kStart).epsilon(1e-12));  // started where the lab said
+    CHECK(r.best_material.bond.softening == r.best.params[3]);             // the fitted s is the material's
+    // s is a dimension the optimiser moves: its values over the history span more than a factor 1.5
+    // (SBPLX's first step is a tenth of the log range, ln(300) / 10: a factor 1.77)
+    double s_lo = INFINITY, s_hi = 0;
+    for (const Evaluation& e : r.history) s_lo = std::min(s_lo, e.params[3]), s_hi = std::max(s_hi, e.params[3]);
+    CHECK(s_hi / s_lo > 1.5);
+    // the layout: J at the truth through the four parameters is round-off, and s is a real lever of J
+    // at the true strengths (s / 2 and 2 s: J 3.5 and 6.3 measured)
+    LabSetup aligned = small_lab();
+    align_protocols(aligned, meas);
+    const MeasuredSet window = fit_window(meas, o.objective);
+    const auto j_at = [&](double s) {
+        std::vector<double> p = kTruth;
+        p.push_back(s);
+        return score(run_model(aligned, material_at(aligned, p, kCov, o.space), o.objective.seeds, true, true, true), window,
+                     o.objective).objective;
+    };
+    const double j_truth = j_at(kSoftening), j_half = j_at(0.5 * kSoftening), j_double = j_at(2 * kSoftening);
+    INFO("J(truth) " << j_truth << ", s / 2: " << j_half << ", 2 s: " << j_double);
+    CHECK(j_truth < 1e-12);
+    CHECK(j_half > 1.0);
+    CHECK(j_double > 1.0);
+    // The fit: J from 3.5 at the start to below 0.1 (measured 0.058). What it does not pin is s apart
+    // from S_T: a stronger, more brittle bond fits these curves almost as well (from this start:
+    // S_T 79 MPa, s 1.47, J 0.058; from s = 0.5: S_T 97 MPa, s 0.58, J 0.067; truth 50 MPa, 3), so s
+    // itself is not asserted (see the README, "Identifiability").
+    CHECK(r.best.objective < 0.1);
+    CHECK(r.best.objective < r.history.front().objective / 10);
+}
+
 TEST_CASE("an interrupted calibration resumes to the same result", "[calibration][slow]") {
     const MeasuredSet meas = synthetic_measurements(small_lab(), kTruth, kCov, {7, 8});
     const LabSetup lab = lab_started_at({110e6, 40e6, 40e6});
@@ -139,6 +193,56 @@ TEST_CASE("calibration options are validated", "[calibration]") {
     o = small_options();
     o.space.strength_max = 1e6;
     CHECK_THROWS_WITH(calibrate(small_lab(), meas, o, nullptr), Catch::Contains("calibration.strength_max_Pa"));
+    o = small_options();
+    o.space.fit_softening = true;
+    o.space.softening_min = 0;  // a log scale: 0 is not on it
+    CHECK_THROWS_WITH(calibrate(small_lab(), meas, o, nullptr), Catch::Contains("calibration.softening_min"));
+    o.space.softening_min = 2;
+    o.space.softening_max = 1;
+    CHECK_THROWS_WITH(calibrate(small_lab(), meas, o, nullptr), Catch::Contains("calibration.softening_max"));
+}
+
+TEST_CASE("the calibrated parameters by name: layout, results.json object and back", "[calibration]") {
+    ParameterSpace s;
+    CHECK(s.names() == std::vector<std::string>{"S_C_Pa", "S_T_Pa", "S_S_Pa"});
+    s.fit_softening = true;
+    CHECK(s.softening_index() == 3);
+    s.fit_modulus = true;
+    CHECK(s.modulus_index() == 3);
+    CHECK(s.softening_index() == 4);
+    REQUIRE(s.size() == 5);
+    CHECK(s.lower()[4] == Approx(std::log(0.1)).epsilon(1e-15));
+    CHECK(s.upper()[3] == Approx(std::log(20e9)).epsilon(1e-15));
+    const std::vector<double> p{1e7, 2e7, 3e7, 5e8, 4.0};
+    const nlohmann::json j = parameters_json(s, p);
+    CHECK(j.at("E_Pa") == 5e8);
+    CHECK(j.at("softening") == 4.0);
+    const ParameterSpace back = parameter_layout(j, "r.json: /best/parameters");
+    CHECK(back.fit_modulus);
+    CHECK(back.fit_softening);
+    CHECK(parameters_from_json(j, back, "r.json: /best/parameters") == p);
+    // the material: E on bonds and particles, s on the bonds
+    const LabSetup lab = small_lab();
+    const MaterialSpec m = material_at(lab, p, 0.3, s);
+    CHECK(m.bond.youngs_modulus == 5e8);
+    CHECK(m.particle.youngs_modulus == 5e8);
+    CHECK(m.bond.softening == 4.0);
+    CHECK(m.strength.mean_shear == 3e7);
+    CHECK(m.strength.cov_tensile == 0.3);
+    CHECK(material_at(lab, {1e7, 2e7, 3e7}, 0.3).bond.softening == lab.material.bond.softening);  // not fitted: as configured
+    CHECK_THROWS_WITH(material_at(lab, {1e7, 2e7, 3e7}, 0.3, s), Catch::Contains("3 parameters for a space of 5"));
+    // a results file and a configuration that disagree, an unknown key, a bad value: refused by name
+    ParameterSpace three;
+    CHECK_THROWS_WITH(parameters_from_json(j, three, "r.json: /best/parameters"),
+                      Catch::Contains("r.json: /best/parameters") && Catch::Contains("holds 5 parameters but the configuration fits 3"));
+    CHECK_THROWS_WITH(parameters_from_json(parameters_json(three, {1e7, 2e7, 3e7}), s, "r.json: /best/parameters"),
+                      Catch::Contains("r.json: /best/parameters/E_Pa: missing"));
+    nlohmann::json odd = j;
+    odd["G_Pa"] = 1e8;
+    CHECK_THROWS_WITH(parameter_layout(odd, "r.json: /best/parameters"), Catch::Contains("r.json: /best/parameters/G_Pa: not a calibrated parameter"));
+    odd = j;
+    odd["softening"] = -1;
+    CHECK_THROWS_WITH(parameters_from_json(odd, s, "r.json: /best/parameters"), Catch::Contains("/best/parameters/softening: must be a number > 0"));
 }
 
 TEST_CASE("the compression fit window keeps the rows up to the limit on both branches", "[calibration]") {

@@ -120,6 +120,9 @@ StudyConfig all_changed() {
     k.space.fit_modulus = true;
     k.space.modulus_min = 0.5e9;
     k.space.modulus_max = 10e9;
+    k.space.fit_softening = true;
+    k.space.softening_min = 0.5;
+    k.space.softening_max = 20;
     k.optimiser.global_algorithm = "GN_CRS2_LM";
     k.optimiser.global_evaluations = 10;
     k.optimiser.local_algorithm = "LN_BOBYQA";
@@ -200,6 +203,8 @@ TEST_CASE("config: defaults and round trip", "[config]") {
         CHECK(r.bending.machine_compliance == 1e-6);
         CHECK(r.calibration.optimiser.local_algorithm == "LN_BOBYQA");
         CHECK(r.calibration.space.fit_modulus);
+        CHECK(r.calibration.space.fit_softening);
+        CHECK(r.calibration.space.softening_max == 20);
         CHECK(r.calibration.objective.seeds == std::vector<std::uint64_t>{7, 8, 9});
         CHECK(r.diagnosis.noise_members == 9);
         CHECK(r.diagnosis.profile_expand == 1);
@@ -269,6 +274,7 @@ TEST_CASE("config: bad input names the file, the JSON path and the rule", "[conf
                              {"must be in (0, 1]", "(got 1.5)"});
         require_config_error(fixture("bad_compression_window.json"), "/calibration/compression_max_deflection",
                              {"must be in (0, 1]", "(got 1.5)"});
+        require_config_error(fixture("bad_softening_min.json"), "/calibration/softening_min", {"must be > 0", "(got 0)"});
         require_config_error(fixture("bad_time_step_fraction.json"), "/simulation/time_step_fraction",
                              {"must be in (0, 1]", "(got 0)"});
         require_config_error(fixture("bad_transverse_ratio.json"), "/specimen/transverse_modulus_ratio",
