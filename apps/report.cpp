@@ -1,4 +1,5 @@
 #include "apps/report.h"
+#include "apps/run_output.h"
 
 #include "core/atomic_file.h"
 #include "core/bond_strength.h"
@@ -274,11 +275,10 @@ void simulate_report(const fs::path& dir, const json& run, const fs::path& plots
     md << "Energy account [J] (work in = stored + dissipated + balance error):\n\n| term | J |\n|---|---|\n";
     // in the account's order (run.json's keys are sorted); a term an older run.json lacks is left out
     const json& e = run.at("energy");
-    for (const char* k : {"work_in", "work_tools", "work_external", "work_constraints", "stored", "kinetic", "bond_strain",
-                          "contact_elastic", "gravity_potential", "initial", "dissipated", "local_damping", "viscous_damping",
-                          "bond_damping", "contact_damping", "friction", "rolling_friction", "broken_bonds", "balance_error",
-                          "relative_balance_error"})
+    for (const auto& term : energy_terms(EnergyAccount{})) {
+        const std::string& k = term.first;
         if (e.contains(k) && e.at(k).is_number()) md << "| " << k << " | " << fmt_g(e.at(k).get<double>()) << " |\n";
+    }
     md << "\n";
 }
 

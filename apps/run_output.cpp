@@ -38,16 +38,20 @@ std::map<std::string, std::size_t> breaks_by_mode(const TestRun& r) {
     return n;
 }
 
-json energy_json(const EnergyAccount& e) {
-    return {{"unit", "J"},
+}  // namespace
+
+std::vector<std::pair<std::string, double>> energy_terms(const EnergyAccount& e) {
+    return {{"work_in", e.work_in()},
+            {"work_tools", e.work_tools},
+            {"work_external", e.work_external},
+            {"work_constraints", e.work_constraints},
+            {"stored", e.stored()},
             {"kinetic", e.kinetic},
             {"bond_strain", e.bond_strain},
             {"contact_elastic", e.contact_elastic},
             {"gravity_potential", e.gravity_potential},
             {"initial", e.initial},
-            {"work_tools", e.work_tools},
-            {"work_external", e.work_external},
-            {"work_constraints", e.work_constraints},
+            {"dissipated", e.dissipated()},
             {"local_damping", e.local_damping},
             {"viscous_damping", e.viscous_damping},
             {"bond_damping", e.bond_damping},
@@ -55,11 +59,16 @@ json energy_json(const EnergyAccount& e) {
             {"friction", e.friction},
             {"rolling_friction", e.rolling_friction},
             {"broken_bonds", e.broken_bonds},
-            {"stored", e.stored()},
-            {"work_in", e.work_in()},
-            {"dissipated", e.dissipated()},
             {"balance_error", e.balance_error()},
             {"relative_balance_error", e.relative_balance_error()}};
+}
+
+namespace {
+
+json energy_json(const EnergyAccount& e) {
+    json j = {{"unit", "J"}};
+    for (const auto& [k, v] : energy_terms(e)) j[k] = v;
+    return j;
 }
 
 /// Scale and unit used to print an abscissa value of the test.

@@ -14,6 +14,8 @@
 #include <filesystem>
 #include <stdexcept>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace stalk::app {
 
@@ -50,6 +52,10 @@ std::string curve_x_column(const std::string& test);
 /// curve.csv, breaks.csv and run.json into `dir` (each written atomically).
 void write_run_outputs(const std::filesystem::path& dir, const TestRun& run, const StudyConfig& cfg,
                        const RunProvenance& prov, std::size_t vtk_frames);
+
+/// The energy account's terms [J] in the account's order: work in and its parts, stored and its parts,
+/// dissipated and its parts, the balance error (run.json's "energy" object holds them, sorted by name).
+std::vector<std::pair<std::string, double>> energy_terms(const EnergyAccount& e);
 
 /// The run.json document.
 nlohmann::json run_json(const TestRun& run, const StudyConfig& cfg, const RunProvenance& prov, std::size_t vtk_frames);
