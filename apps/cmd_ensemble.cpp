@@ -64,8 +64,23 @@ class StagedPair {
 
 int cmd_ensemble(const EnsembleArgs& a) {
     if (a.threads > 0) omp_set_num_threads(a.threads);
-    const StudyConfig cfg = load_config(a.config);
-    const MeasuredSet meas = load_measured_set(a.measurements.empty() ? fs::path(cfg.measurements) : fs::path(a.measurements));
+    // --from: a calibration's results; its recorded configuration is the default one (as in diagnose),
+    // so that what it held fixed (a softening, a modulus, the specimen) is what the ensemble runs
+    json cal;
+    if (!a.from.empty()) {
+        std::ifstream in(a.from);
+        if (!in) throw std::invalid_argument("--from " + a.from + ": cannot read the calibration results");
+        cal = json::parse(in);
+        if (cal.value("schema_version", "") != "stalk-calibration-results/1")
+            throw std::invalid_argument(a.from + ": /schema_version must be stalk-calibration-results/1");
+    }
+    const bool recorded = !a.from.empty() && a.config.empty() && cal.contains("inputs") && cal.at("inputs").contains("config");
+    const StudyConfig cfg = recorded ? config_from_json(cal.at("inputs").at("config"), a.from + " /inputs/config") : load_config(a.config);
+    fs::path meas_path = a.measurements.empty() ? fs::path(cfg.measurements) : fs::path(a.measurements);
+    if (a.measurements.empty() && !a.from.empty() && cal.contains("inputs") && cal.at("inputs").contains("measurements") &&
+        cal.at("inputs").at("measurements").contains("path"))
+        meas_path = cal.at("inputs").at("measurements").at("path").get<std::string>();  // the calibration's (as in diagnose)
+    const MeasuredSet meas = load_measured_set(meas_path);
     LabSetup lab = program_lab(cfg);
     align_protocols(lab, meas);
     // parameters: a calibration's best point, or the config's strengths
@@ -75,17 +90,12 @@ int cmd_ensemble(const EnsembleArgs& a) {
     std::string source = a.config.empty() ? "defaults" : a.config;
     ParameterSpace layout;  // S_C, S_T, S_S: the config's own softening and modulus stand
     if (!a.from.empty()) {
-        std::ifstream in(a.from);
-        if (!in) throw std::invalid_argument("--from " + a.from + ": cannot read the calibration results");
-        const json r = json::parse(in);
-        if (r.value("schema_version", "") != "stalk-calibration-results/1")
-            throw std::invalid_argument(a.from + ": /schema_version must be stalk-calibration-results/1");
         // whatever the calibration fitted (E_Pa, softening when present), by name
-        const json& p = r.at("best").at("parameters");
+        const json& p = cal.at("best").at("parameters");
         layout = parameter_layout(p, a.from + ": /best/parameters");
         params = parameters_from_json(p, layout, a.from + ": /best/parameters");
-        cov = r.at("cov");
-        source = a.from;
+        cov = cal.at("cov");
+        source = a.from + (recorded ? " (and its configuration)" : "");
     }
     if (a.cov) cov = *a.cov;
     const MaterialSpec mat = material_at(lab, params, cov, layout);
@@ -114,7 +124,7 @@ int cmd_ensemble(const EnsembleArgs& a) {
     json inputs = {{"config", to_json(cfg)}, {"parameters_Pa", params}, {"parameters", parameters_json(layout, params)},
                    {"cov", cov}, {"source", source},
                    {"measurements", meas.name},
-                   {"measurements_path", a.measurements.empty() ? cfg.measurements : a.measurements}, {"command", a.command}, {"program_version", STALK_VERSION}};
+                   {"measurements_path", meas_path.string()}, {"command", a.command}, {"program_version", STALK_VERSION}};
     // Both files are written in full (each fsync'ed) under staging names first and then renamed into
     // place one right after the other, so an error, a crash or a signal while they are written leaves
     // the previous pair as it was (and no staging file: StagedPair removes them).

@@ -336,9 +336,12 @@ int cmd_report(const ReportArgs& a) {
     if (fs::exists(dir / "results.json")) {  // calibrate
         any = true;
         const json r = read_json(dir / "results.json");
-        const json& p = r.at("best").at("parameters");
+        const std::string where = (dir / "results.json").string() + ": /best/parameters";
+        const ParameterSpace layout = parameter_layout(r.at("best").at("parameters"), where);
+        const std::vector<double> v = parameters_from_json(r.at("best").at("parameters"), layout, where);
+        const json p = parameters_json(layout, v);
         md << "## Calibration at CoV " << r.at("cov").get<double>() << "\n\n";
-        const bool e = p.contains("E_Pa"), sft = p.contains("softening");  // fitted as well
+        const bool e = layout.fit_modulus, sft = layout.fit_softening;  // fitted as well
         md << "| S_C [MPa] | S_T [MPa] | S_S [MPa] | " << (e ? "E [MPa] | " : "") << (sft ? "softening [-] | " : "")
            << "objective J | NLopt | evaluations |\n|---|---|---|---|---|---|" << (e ? "---|" : "") << (sft ? "---|" : "") << "\n";
         md << "| " << p.at("S_C_Pa").get<double>() / 1e6 << " | " << p.at("S_T_Pa").get<double>() / 1e6 << " | "

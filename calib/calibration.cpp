@@ -113,8 +113,8 @@ std::vector<double> parameters_from_json(const nlohmann::json& parameters, const
     std::vector<double> v;
     for (const std::string& n : layout.names()) {
         if (!parameters.contains(n))
-            throw std::invalid_argument(where + "/" + n + ": missing (the configuration fits " + std::to_string(layout.size()) +
-                                        " parameters: /calibration/fit_modulus, fit_softening)");
+            throw std::invalid_argument(where + "/" + n + ": missing (" + std::to_string(layout.size()) +
+                                        " parameters expected, as /calibration/fit_modulus and fit_softening say)");
         const nlohmann::json& x = parameters.at(n);
         if (!x.is_number() || !(x.get<double>() > 0) || !std::isfinite(x.get<double>()))
             throw std::invalid_argument(where + "/" + n + ": must be a number > 0 (got " + x.dump() + ")");
@@ -178,8 +178,11 @@ MaterialSpec material_at(const LabSetup& lab, const std::vector<double>& params,
 }
 
 MaterialSpec material_at(const LabSetup& lab, const std::vector<double>& params, double cov) {
+    if (params.size() != 3 && params.size() != 4)
+        throw std::invalid_argument("material_at: S_C, S_T, S_S [, E] expected (got " + std::to_string(params.size()) +
+                                    " values; with a softening give the ParameterSpace)");
     ParameterSpace s;
-    s.fit_modulus = params.size() > 3;
+    s.fit_modulus = params.size() == 4;
     return material_at(lab, params, cov, s);
 }
 

@@ -83,7 +83,8 @@ struct ParameterSpace {
 /// {name: value} of a parameter vector laid out as `space` says (results.json's /best/parameters).
 nlohmann::json parameters_json(const ParameterSpace& space, const std::vector<double>& params);
 /// The layout of a /best/parameters object (E_Pa and softening present or not; the bounds are the
-/// defaults') and its vector. Unknown keys or a missing strength are refused, naming `where`.
+/// defaults'); unknown keys are refused, naming `where`. parameters_from_json: its vector in that
+/// layout; a missing key, an extra one or a value that is not a number > 0 is refused, naming `where`.
 ParameterSpace parameter_layout(const nlohmann::json& parameters, const std::string& where);
 std::vector<double> parameters_from_json(const nlohmann::json& parameters, const ParameterSpace& layout,
                                          const std::string& where);
@@ -113,7 +114,7 @@ struct TestOutcome {
 struct Evaluation {
     int index = 0;
     std::vector<double> theta;    ///< log parameters
-    std::vector<double> params;   ///< S_C, S_T, S_S [, E] [Pa]
+    std::vector<double> params;   ///< S_C, S_T, S_S [Pa] [, E [Pa]] [, softening [-]] (ParameterSpace::names)
     double objective = 0;
     TestOutcome bending, compression, cutting;
     std::string status = "ok";    ///< "ok" or the reason of failure

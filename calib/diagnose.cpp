@@ -426,7 +426,15 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         throw std::invalid_argument("diagnose: the model runs " + std::to_string(model.cutting_seeds) +
                                     " cutting specimens per seed but /diagnosis/cutting_seeds is " + std::to_string(opt.cutting_seeds) +
                                     " (build the model with lab_model(..., cutting_seeds))");
+    for (std::size_t k = 0; k < theta0.size() && k < model.theta_lower.size() && k < model.theta_upper.size(); ++k)
+        if (!(theta0[k] >= model.theta_lower[k] - 1e-12 && theta0[k] <= model.theta_upper[k] + 1e-12))
+            throw std::invalid_argument("diagnose: the starting " +
+                                        (model.theta_names[k].rfind("log_", 0) == 0 ? model.theta_names[k].substr(4) : model.theta_names[k]) +
+                                        " " + fmt(std::exp(theta0[k])) +
+                                        " lies outside the bounds [" + fmt(std::exp(model.theta_lower[k])) + ", " +
+                                        fmt(std::exp(model.theta_upper[k])) + "] of the configuration (/calibration)");
     Diagnosis d;
+    d.theta_names = model.theta_names;
     d.rows = rows;
     d.options = opt;
     std::vector<EffectInfo> pool;

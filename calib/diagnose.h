@@ -343,6 +343,7 @@ struct DiagnosisRound {
 };
 
 struct Diagnosis {
+    std::vector<std::string> theta_names;  ///< the model's (DiagnosisModel::theta_names): log_S_C, ... [, log_E] [, log_softening]
     OutputRows rows;
     DiagnoseOptions options;
     Eigen::MatrixXd sigma;     ///< noise covariance Sigma

@@ -54,9 +54,9 @@ nlohmann::json state_json(const FitState& s, const std::vector<std::string>& the
                        {"runs", r.runs},                {"runs_z", r.runs_z},           {"runs_p", r.runs_p},
                        {"structured", r.structured},    {"regions", regions}};
     }
-    std::vector<double> strengths;
-    for (double t : s.theta) strengths.push_back(std::exp(t));
-    return {{"theta", th},         {"parameters", strengths}, {"effects", eff},   {"chi2", s.chi2},
+    std::vector<double> parameters;  // exp(theta): the strengths [Pa], then E [Pa] and the softening [-] when fitted
+    for (double t : s.theta) parameters.push_back(std::exp(t));
+    return {{"theta", th},         {"parameters", parameters}, {"effects", eff},   {"chi2", s.chi2},
             {"rows", s.n},         {"fitted_parameters", s.k}, {"bic", s.bic},     {"aic", s.aic},
             {"errors", errs},      {"total_error", s.total_error()}, {"geometric_error", s.geometric_error()}, {"residual", res}, {"model_mean", s.mean},
             {"model_mean_se", s.mean_se}, {"whitened_residual", s.whitened},
@@ -67,7 +67,9 @@ nlohmann::json state_json(const FitState& s, const std::vector<std::string>& the
 }  // namespace
 
 nlohmann::json to_json(const Diagnosis& d) {
-    const std::vector<std::string> names{"log_S_C", "log_S_T", "log_S_S", "log_E"};
+    // the model's names (an older caller that left them empty: the strengths and E)
+    const std::vector<std::string> names =
+        d.theta_names.empty() ? std::vector<std::string>{"log_S_C", "log_S_T", "log_S_S", "log_E"} : d.theta_names;
     nlohmann::json rounds = nlohmann::json::array();
     for (const DiagnosisRound& r : d.rounds) {
         nlohmann::json cands = nlohmann::json::array();

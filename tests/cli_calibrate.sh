@@ -104,7 +104,39 @@ for a, b in zip(h5, dat):
     assert abs(a - b) <= 1e-8 * max(1.0, abs(a)), (a, b)
 print("plot data == HDF5 data:", len(h5), "points")
 PY
-# diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input
+# the modulus and the softening fitted as well (five parameters): results.json valid against the schema,
+# the parameters by name, the history's five values each; ensemble --from runs at them (its recorded
+# parameters are the calibration's), report's table names them
+/usr/bin/python3 - "$cfg" "$out/fit5.json" <<'PY'
+import json, sys
+c = json.load(open(sys.argv[1])); c["calibration"]["local_evaluations"] = 2
+c["calibration"]["fit_modulus"] = True; c["calibration"]["fit_softening"] = True
+c.setdefault("material", {}).setdefault("bond", {})["softening"] = 2.0
+json.dump(c, open(sys.argv[2], "w"))
+PY
+"$stalk" calibrate --cov 0.4 --config "$out/fit5.json" --measurements "$meas" --out "$out/c5" --threads 1 -q > "$out/log5a"
+grep -q "softening " "$out/log5a" && grep -q "E " "$out/log5a" || fail "calibrate does not print E and softening: $(cat "$out/log5a")"
+"$stalk" ensemble --from "$out/c5/results.json" --measurements "$meas" --members 2 --out "$out/e5" --threads 1 -q > "$out/log5b"
+"$stalk" report --in "$out/c5" -q
+/usr/bin/python3 - "$out/c5/results.json" "$src/apps/schemas/calibration-results.schema.json" "$out/e5/ensemble.json" "$out/c5/report.md" <<'PY'
+import json, sys, jsonschema
+r = json.load(open(sys.argv[1])); jsonschema.validate(r, json.load(open(sys.argv[2])))
+p = r["best"]["parameters"]
+assert sorted(p) == ["E_Pa", "S_C_Pa", "S_S_Pa", "S_T_Pa", "softening"], p
+assert all(len(h["params_Pa"]) == 5 and len(h["theta"]) == 5 for h in r["history"])
+# the start: the configured softening and modulus (exp(log x): to round-off)
+assert abs(r["history"][0]["params_Pa"][4] / 2.0 - 1) < 1e-12, r["history"][0]
+assert abs(r["history"][0]["params_Pa"][3] / r["inputs"]["config"]["material"]["bond"]["youngs_modulus_Pa"] - 1) < 1e-12
+best = min(r["history"], key=lambda h: h["objective"])
+assert best["params_Pa"] == [p["S_C_Pa"], p["S_T_Pa"], p["S_S_Pa"], p["E_Pa"], p["softening"]], (best, p)
+e = json.load(open(sys.argv[3]))["inputs"]
+assert e["parameters"] == p, (e["parameters"], p)
+assert e["config"]["calibration"]["fit_softening"] is True  # the calibration's recorded configuration
+md = open(sys.argv[4]).read()
+assert "| E [MPa] | softening [-] |" in md, md[:800]
+print("five parameters: results.json valid, ensemble at", p)
+PY
+# diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input# diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input
 cat > "$out/diag.json" <<'JSON'
 {"diagnosis": {"seeds": [1], "noise_members": 4, "refit_iterations": 1, "candidates": ["compliance", "seating"],
                "polish": false, "mc_draws": 200}}

@@ -222,14 +222,18 @@ TEST_CASE("the calibrated parameters by name: layout, results.json object and ba
     CHECK(back.fit_softening);
     CHECK(parameters_from_json(j, back, "r.json: /best/parameters") == p);
     // the material: E on bonds and particles, s on the bonds
-    const LabSetup lab = small_lab();
+    LabSetup lab = small_lab();
+    lab.material.bond.softening = 2.5;  // configured, not fitted: kept by the three-strength layout below
     const MaterialSpec m = material_at(lab, p, 0.3, s);
     CHECK(m.bond.youngs_modulus == 5e8);
     CHECK(m.particle.youngs_modulus == 5e8);
     CHECK(m.bond.softening == 4.0);
     CHECK(m.strength.mean_shear == 3e7);
     CHECK(m.strength.cov_tensile == 0.3);
-    CHECK(material_at(lab, {1e7, 2e7, 3e7}, 0.3).bond.softening == lab.material.bond.softening);  // not fitted: as configured
+    CHECK(material_at(lab, {1e7, 2e7, 3e7}, 0.3).bond.softening == 2.5);  // not fitted: as configured
+    CHECK(material_at(lab, {1e7, 2e7, 3e7, 5e8}, 0.3).bond.softening == 2.5);
+    CHECK(material_at(lab, {1e7, 2e7, 3e7, 5e8}, 0.3).bond.youngs_modulus == 5e8);
+    CHECK_THROWS_WITH(material_at(lab, p, 0.3), Catch::Contains("S_C, S_T, S_S [, E] expected (got 5 values"));
     CHECK_THROWS_WITH(material_at(lab, {1e7, 2e7, 3e7}, 0.3, s), Catch::Contains("3 parameters for a space of 5"));
     // a results file and a configuration that disagree, an unknown key, a bad value: refused by name
     ParameterSpace three;

@@ -373,6 +373,25 @@ TEST_CASE("a hidden effect is ranked first, its size recovered, the error at lea
     }
 }
 
+TEST_CASE("an effect the model fits as a parameter is not screened", "[diagnose]") {
+    // lab_model with /calibration/fit_softening lists softening as fitted: the fitted value would
+    // overwrite the effect's, so it must not be a candidate (here the analytic model says so)
+    DiagnosisModel model = synthetic_model();
+    model.fitted_effects = {"softening"};
+    const OutputRows data = synthetic_data({{"compliance", 3e-5}}, 5);
+    std::vector<std::string> said;
+    const Diagnosis d = diagnose(model, data, kStart, fast_options(), [&](const std::string& s) { said.push_back(s); });
+    REQUIRE(!d.rounds.empty());
+    for (const DiagnosisRound& r : d.rounds)
+        for (const CandidateScore& c : r.candidates) CHECK(c.effect != "softening");
+    CHECK(d.rounds[0].candidates.size() == fast_options().candidates.size() - 1);
+    CHECK(std::any_of(said.begin(), said.end(), [](const std::string& s) {
+        return s.find("softening is a fitted parameter") != std::string::npos;
+    }));
+    REQUIRE(!d.found.empty());
+    CHECK(d.found.front() == "compliance");  // the rest of the loop is unchanged
+}
+
 TEST_CASE("a refit that starts at the optimum says it stayed there", "[diagnose]") {
     // measured = the model's own seed mean at kStart with the common seeds: the polish (a refit of the
     // strengths on chi2) starts with a zero residual, up to the summation's round-off, so its gradient is
