@@ -224,6 +224,7 @@ int cmd_study(const CalibrateArgs& a) {
     }
     fs::create_directories(a.out);
     StudyResult s;
+    s.space = cfg.calibration.space;
     const auto t0 = std::chrono::steady_clock::now();
     auto write_tables = [&]() {
         rank_study(s);

@@ -13,6 +13,7 @@ StudyResult run_cov_study(const LabSetup& lab, const MeasuredSet& meas, const st
     if (covs.empty()) throw std::invalid_argument("study.covs must hold at least one CoV (got none)");
     const auto t0 = std::chrono::steady_clock::now();
     StudyResult s;
+    s.space = base.space;
     for (double cov : covs) {
         CalibrationOptions o = base;
         o.cov = cov;
@@ -57,13 +58,18 @@ std::string study_markdown(const StudyResult& s, const MeasuredSet& meas) {
     os << "Measured set: " << meas.name << ". Errors: NRMSE of the seed-mean curve on the measured grid (bending, "
           "compression); |W_sim - W_meas| / sd_meas (cutting). Drops: sudden falls > 5 % of the peak between grid points; "
           "TV: total variation relative to the measured curve.\n\n";
-    os << "| CoV | S_C [MPa] | S_T [MPa] | S_S [MPa] | J | bending NRMSE | peak err | drops | TV ratio | "
+    const int ke = s.space.modulus_index(), ks = s.space.softening_index();  // fitted as well: their columns
+    os << "| CoV | S_C [MPa] | S_T [MPa] | S_S [MPa] | " << (ke >= 0 ? "E [MPa] | " : "") << (ks >= 0 ? "softening | " : "")
+       << "J | bending NRMSE | peak err | drops | TV ratio | "
           "compression NRMSE | drops | TV ratio | cutting W [J] | cutting z | within ±sd | evals | NLopt |\n";
-    os << "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+    os << "|---|---|---|---|" << (ke >= 0 ? "---|" : "") << (ks >= 0 ? "---|" : "") << "---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const StudyRow& r : s.rows) {
         const Evaluation& b = r.calibration.best;
-        os << "| " << r.cov << " | " << b.params[0] / 1e6 << " | " << b.params[1] / 1e6 << " | " << b.params[2] / 1e6
-           << " | " << b.objective << " | ";
+        os << "| " << r.cov << " | " << b.params[0] / 1e6 << " | " << b.params[1] / 1e6 << " | " << b.params[2] / 1e6 << " | ";
+        const auto at = [&](int k) { return static_cast<std::size_t>(k) < b.params.size() ? b.params[static_cast<std::size_t>(k)] : NAN; };
+        if (ke >= 0) os << at(ke) / 1e6 << " | ";
+        if (ks >= 0) os << at(ks) << " | ";
+        os << b.objective << " | ";
         if (b.bending.enabled)
             os << b.bending.curve.nrmse << " | " << b.bending.curve.peak << " | " << b.bending.curve.drops << " | "
                << b.bending.curve.tv_ratio << " | ";

@@ -21,6 +21,7 @@ struct StudyResult {
     std::vector<StudyRow> rows;
     double best_cov_bending = 0, best_cov_compression = 0, best_cov_cutting = 0, best_cov_overall = 0;
     double wall_seconds = 0;
+    ParameterSpace space;  ///< what the calibrations fitted (the table shows E and the softening when fitted)
 };
 
 /// Calibrate at each CoV (in order). `history_dir` (may be empty) holds one history file per CoV for --resume.

@@ -446,6 +446,7 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         const auto it = std::find_if(pool.begin(), pool.end(), [&](const EffectInfo& e) { return e.name == f; });
         if (it == pool.end()) continue;
         pool.erase(it);
+        d.not_screened.push_back(f);
         if (progress) progress("diagnose: " + f + " is a fitted parameter of the calibration, not screened as an effect");
     }
 

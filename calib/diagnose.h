@@ -344,6 +344,7 @@ struct DiagnosisRound {
 
 struct Diagnosis {
     std::vector<std::string> theta_names;  ///< the model's (DiagnosisModel::theta_names): log_S_C, ... [, log_E] [, log_softening]
+    std::vector<std::string> not_screened;  ///< candidates left out because the model fits them (DiagnosisModel::fitted_effects)
     OutputRows rows;
     DiagnoseOptions options;
     Eigen::MatrixXd sigma;     ///< noise covariance Sigma

@@ -145,6 +145,7 @@ nlohmann::json to_json(const Diagnosis& d) {
     return {{"options", to_json(d.options)},
             {"polish", polish},
             {"holdout_seeds", d.holdout_seeds},
+            {"not_screened_fitted", d.not_screened},
             {"noise", {{"seeds", d.noise_seeds}, {"shrinkage", d.shrinkage},
                        {"model", "Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)"}}},
             {"rows", rows},

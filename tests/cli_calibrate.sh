@@ -136,6 +136,18 @@ md = open(sys.argv[4]).read()
 assert "| E [MPa] | softening [-] |" in md, md[:800]
 print("five parameters: results.json valid, ensemble at", p)
 PY
+# the study table shows the fitted modulus and softening: header and every row with as many cells
+"$stalk" study --config "$out/fit5.json" --cov 0.4 --measurements "$meas" --out "$out/s5" --threads 1 -q > "$out/log5c"
+/usr/bin/python3 - "$out/s5/study.md" "$out/s5/study.json" <<'PY'
+import json, sys
+lines = [l for l in open(sys.argv[1]) if l.startswith("|")]
+assert "| S_S [MPa] | E [MPa] | softening | J |" in lines[0], lines[0]
+assert all(l.count("|") == lines[0].count("|") for l in lines), lines
+row = [c.strip() for c in lines[2].split("|")[1:-1]]
+p = json.load(open(sys.argv[2]))["rows"][0]["parameters"]
+assert abs(float(row[5]) / p["softening"] - 1) < 5e-3 and abs(float(row[4]) * 1e6 / p["E_Pa"] - 1) < 5e-3, (row, p)
+print("study.md with E and softening:", row[4], row[5])
+PY
 # diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input# diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input
 cat > "$out/diag.json" <<'JSON'
 {"diagnosis": {"seeds": [1], "noise_members": 4, "refit_iterations": 1, "candidates": ["compliance", "seating"],

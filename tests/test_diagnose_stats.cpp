@@ -385,6 +385,8 @@ TEST_CASE("an effect the model fits as a parameter is not screened", "[diagnose]
     for (const DiagnosisRound& r : d.rounds)
         for (const CandidateScore& c : r.candidates) CHECK(c.effect != "softening");
     CHECK(d.rounds[0].candidates.size() == fast_options().candidates.size() - 1);
+    CHECK(d.not_screened == std::vector<std::string>{"softening"});
+    CHECK(to_json(d).at("not_screened_fitted") == nlohmann::json::array({"softening"}));
     CHECK(std::any_of(said.begin(), said.end(), [](const std::string& s) {
         return s.find("softening is a fitted parameter") != std::string::npos;
     }));
