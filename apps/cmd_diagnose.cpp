@@ -217,16 +217,11 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space, cfg.diagnosis.cutting_seeds);
     std::vector<double> theta0;
     for (double p : params) theta0.push_back(std::log(p));
-    if (theta0.size() != model.theta_names.size())
-        throw UsageError(source + ": " + std::to_string(theta0.size()) + " calibrated parameters but the configuration fits " +
-                         std::to_string(model.theta_names.size()) + " (/calibration/fit_modulus, fit_softening)");
-    // the refit moves inside the configuration's bounds: a calibrated value outside them is refused here
-    const std::vector<std::string> names = cfg.calibration.space.names();
-    for (std::size_t k = 0; k < theta0.size() && k < names.size(); ++k)
-        if (!(theta0[k] >= model.theta_lower[k] - 1e-12 && theta0[k] <= model.theta_upper[k] + 1e-12))
-            throw UsageError(source + ": /best/parameters/" + names[k] + " = " + std::to_string(params[k]) +
-                             " lies outside the configuration's bounds [" + std::to_string(std::exp(model.theta_lower[k])) + ", " +
-                             std::to_string(std::exp(model.theta_upper[k])) + "] (/calibration: strength_, modulus_, softening_min/max)");
+    try {  // the calibrated point must be one the configuration's model takes (its count and bounds)
+        check_start(model, theta0);
+    } catch (const std::invalid_argument& e) {
+        throw UsageError(source + ": /best/parameters: " + e.what());
+    }
     const auto say = [&](const std::string& s) {
         if (!a.quiet) std::fprintf(stderr, "%s\n", s.c_str());
     };

@@ -339,15 +339,18 @@ int cmd_report(const ReportArgs& a) {
         const std::string where = (dir / "results.json").string() + ": /best/parameters";
         const ParameterSpace layout = parameter_layout(r.at("best").at("parameters"), where);
         const std::vector<double> v = parameters_from_json(r.at("best").at("parameters"), layout, where);
-        const json p = parameters_json(layout, v);
         md << "## Calibration at CoV " << r.at("cov").get<double>() << "\n\n";
-        const bool e = layout.fit_modulus, sft = layout.fit_softening;  // fitted as well
-        md << "| S_C [MPa] | S_T [MPa] | S_S [MPa] | " << (e ? "E [MPa] | " : "") << (sft ? "softening [-] | " : "")
-           << "objective J | NLopt | evaluations |\n|---|---|---|---|---|---|" << (e ? "---|" : "") << (sft ? "---|" : "") << "\n";
-        md << "| " << p.at("S_C_Pa").get<double>() / 1e6 << " | " << p.at("S_T_Pa").get<double>() / 1e6 << " | "
-           << p.at("S_S_Pa").get<double>() / 1e6 << " | ";
-        if (e) md << p.at("E_Pa").get<double>() / 1e6 << " | ";
-        if (sft) md << p.at("softening").get<double>() << " | ";
+        // one column per fitted parameter: the strengths and E in MPa, the softening as it is
+        std::ostringstream head, rule, row;
+        const std::vector<std::string> symbols = layout.symbols();
+        for (std::size_t k = 0; k < v.size(); ++k) {
+            const bool pa = symbols[k] != "softening";
+            head << symbols[k] << (pa ? " [MPa]" : " [-]") << " | ";
+            rule << "---|";
+            row << (pa ? v[k] / 1e6 : v[k]) << " | ";
+        }
+        md << "| " << head.str() << "objective J | NLopt | evaluations |\n|" << rule.str() << "---|---|---|\n";
+        md << "| " << row.str();
         md << r.at("best").at("objective").get<double>() << " | "
            << r.at("nlopt").at("message").get<std::string>() << " | " << r.at("evaluations").get<int>() + r.at("replayed").get<int>() << " |\n\n";
         for (const char* t : {"bending", "compression"}) fit_plot(dir, plots, t, "", list);

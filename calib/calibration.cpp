@@ -63,10 +63,17 @@ void validate(const ParameterSpace& p) {
         fail_field("calibration.softening_max", "> softening_min and finite", p.softening_max);
 }
 
-std::vector<std::string> ParameterSpace::names() const {
-    std::vector<std::string> n{"S_C_Pa", "S_T_Pa", "S_S_Pa"};
-    if (fit_modulus) n.push_back("E_Pa");
+std::vector<std::string> ParameterSpace::symbols() const {
+    std::vector<std::string> n{"S_C", "S_T", "S_S"};
+    if (fit_modulus) n.push_back("E");
     if (fit_softening) n.push_back("softening");
+    return n;
+}
+
+std::vector<std::string> ParameterSpace::names() const {
+    std::vector<std::string> n = symbols();
+    for (std::string& x : n)
+        if (x != "softening") x += "_Pa";
     return n;
 }
 
@@ -99,12 +106,10 @@ ParameterSpace parameter_layout(const nlohmann::json& parameters, const std::str
     ParameterSpace s;
     s.fit_modulus = parameters.contains("E_Pa");
     s.fit_softening = parameters.contains("softening");
-    for (const auto& [key, value] : parameters.items()) {
-        const std::vector<std::string> n = s.names();
-        if (std::find(n.begin(), n.end(), key) == n.end())
-            throw std::invalid_argument(where + "/" + key + ": not a calibrated parameter (known: S_C_Pa, S_T_Pa, S_S_Pa, E_Pa, softening)");
-        (void)value;
-    }
+    const std::vector<std::string> n = s.names();
+    for (const auto& item : parameters.items())
+        if (std::find(n.begin(), n.end(), item.key()) == n.end())
+            throw std::invalid_argument(where + "/" + item.key() + ": not a calibrated parameter (known: S_C_Pa, S_T_Pa, S_S_Pa, E_Pa, softening)");
     return s;
 }
 

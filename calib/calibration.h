@@ -73,7 +73,9 @@ struct ParameterSpace {
     std::size_t size() const { return 3u + (fit_modulus ? 1u : 0u) + (fit_softening ? 1u : 0u); }
     int modulus_index() const { return fit_modulus ? 3 : -1; }
     int softening_index() const { return fit_softening ? (fit_modulus ? 4 : 3) : -1; }
-    /// names as results.json writes them: S_C_Pa, S_T_Pa, S_S_Pa [, E_Pa] [, softening]
+    /// the parameters' symbols: S_C, S_T, S_S [, E] [, softening]; all but the softening in Pa
+    std::vector<std::string> symbols() const;
+    /// names as results.json writes them: the symbols with their unit, S_C_Pa, ... [, E_Pa] [, softening]
     std::vector<std::string> names() const;
     /// log-parameter bounds, in the order of the vector
     std::vector<double> lower() const;

@@ -66,9 +66,8 @@ std::string study_markdown(const StudyResult& s, const MeasuredSet& meas) {
     for (const StudyRow& r : s.rows) {
         const Evaluation& b = r.calibration.best;
         os << "| " << r.cov << " | " << b.params[0] / 1e6 << " | " << b.params[1] / 1e6 << " | " << b.params[2] / 1e6 << " | ";
-        const auto at = [&](int k) { return static_cast<std::size_t>(k) < b.params.size() ? b.params[static_cast<std::size_t>(k)] : NAN; };
-        if (ke >= 0) os << at(ke) / 1e6 << " | ";
-        if (ks >= 0) os << at(ks) << " | ";
+        if (ke >= 0) os << b.params.at(static_cast<std::size_t>(ke)) / 1e6 << " | ";
+        if (ks >= 0) os << b.params.at(static_cast<std::size_t>(ks)) << " | ";
         os << b.objective << " | ";
         if (b.bending.enabled)
             os << b.bending.curve.nrmse << " | " << b.bending.curve.peak << " | " << b.bending.curve.drops << " | "

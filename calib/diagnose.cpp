@@ -411,6 +411,19 @@ void judge_round(Context& ctx, DiagnosisRound& R, const std::string& effect, boo
 
 }  // namespace
 
+void check_start(const DiagnosisModel& model, const std::vector<double>& theta0) {
+    if (theta0.size() != model.theta_names.size())
+        throw std::invalid_argument("diagnose: theta0 has " + std::to_string(theta0.size()) + " entries, the model " +
+                                    std::to_string(model.theta_names.size()));
+    for (std::size_t k = 0; k < theta0.size() && k < model.theta_lower.size() && k < model.theta_upper.size(); ++k)
+        if (!(theta0[k] >= model.theta_lower[k] - 1e-12 && theta0[k] <= model.theta_upper[k] + 1e-12)) {
+            const std::string& n = model.theta_names[k];
+            throw std::invalid_argument("diagnose: the starting " + (n.rfind("log_", 0) == 0 ? n.substr(4) : n) + " " +
+                                        fmt(std::exp(theta0[k])) + " lies outside the bounds [" + fmt(std::exp(model.theta_lower[k])) +
+                                        ", " + fmt(std::exp(model.theta_upper[k])) + "] of the configuration (/calibration)");
+        }
+}
+
 Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const std::vector<double>& theta0,
                    const DiagnoseOptions& opt, const std::function<void(const std::string&)>& progress) {
     validate(opt);
@@ -419,20 +432,11 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
         ~HandlerGuard() { gsl_set_error_handler(old); }
     } guard;
     const auto t0 = std::chrono::steady_clock::now();
-    if (theta0.size() != model.theta_names.size())
-        throw std::invalid_argument("diagnose: theta0 has " + std::to_string(theta0.size()) + " entries, the model " +
-                                    std::to_string(model.theta_names.size()));
+    check_start(model, theta0);
     if (model.cutting_seeds != opt.cutting_seeds)
         throw std::invalid_argument("diagnose: the model runs " + std::to_string(model.cutting_seeds) +
                                     " cutting specimens per seed but /diagnosis/cutting_seeds is " + std::to_string(opt.cutting_seeds) +
                                     " (build the model with lab_model(..., cutting_seeds))");
-    for (std::size_t k = 0; k < theta0.size() && k < model.theta_lower.size() && k < model.theta_upper.size(); ++k)
-        if (!(theta0[k] >= model.theta_lower[k] - 1e-12 && theta0[k] <= model.theta_upper[k] + 1e-12))
-            throw std::invalid_argument("diagnose: the starting " +
-                                        (model.theta_names[k].rfind("log_", 0) == 0 ? model.theta_names[k].substr(4) : model.theta_names[k]) +
-                                        " " + fmt(std::exp(theta0[k])) +
-                                        " lies outside the bounds [" + fmt(std::exp(model.theta_lower[k])) + ", " +
-                                        fmt(std::exp(model.theta_upper[k])) + "] of the configuration (/calibration)");
     Diagnosis d;
     d.theta_names = model.theta_names;
     d.rows = rows;

@@ -112,6 +112,10 @@ struct DiagnosisModel {
 /// specimens, cutting_specimen_seed(seed, k) for k = 0 .. cutting_seeds - 1, summed in that order.
 DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
                          const ParameterSpace& space, int cutting_seeds = 1);
+/// A start theta0 the model can take: one value per theta name, each inside [theta_lower, theta_upper]
+/// (the refit moves inside the bounds). Throws std::invalid_argument naming the parameter, its value and
+/// the bounds; diagnose() calls it first.
+void check_start(const DiagnosisModel& model, const std::vector<double>& theta0);
 /// The k-th cutting specimen of a model seed: the seed itself for k = 0, derive_seed(seed, "cut", k) after.
 std::uint64_t cutting_specimen_seed(std::uint64_t seed, int k);
 

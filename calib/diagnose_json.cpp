@@ -67,9 +67,7 @@ nlohmann::json state_json(const FitState& s, const std::vector<std::string>& the
 }  // namespace
 
 nlohmann::json to_json(const Diagnosis& d) {
-    // the model's names (an older caller that left them empty: the strengths and E)
-    const std::vector<std::string> names =
-        d.theta_names.empty() ? std::vector<std::string>{"log_S_C", "log_S_T", "log_S_S", "log_E"} : d.theta_names;
+    const std::vector<std::string>& names = d.theta_names;  // the model's
     nlohmann::json rounds = nlohmann::json::array();
     for (const DiagnosisRound& r : d.rounds) {
         nlohmann::json cands = nlohmann::json::array();

@@ -58,12 +58,8 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
     if (cutting_seeds < 1) throw std::invalid_argument("lab_model: cutting_seeds must be >= 1 (got " + std::to_string(cutting_seeds) + ")");
     DiagnosisModel m;
     m.cutting_seeds = cutting_seeds;
-    m.theta_names = {"log_S_C", "log_S_T", "log_S_S"};
-    if (space.fit_modulus) m.theta_names.push_back("log_E");
-    if (space.fit_softening) {
-        m.theta_names.push_back("log_softening");
-        m.fitted_effects.push_back("softening");
-    }
+    for (const std::string& n : space.symbols()) m.theta_names.push_back("log_" + n);  // log_S_C, ... [, log_E] [, log_softening]
+    if (space.fit_softening) m.fitted_effects.push_back("softening");
     m.theta_lower = space.lower();
     m.theta_upper = space.upper();
     const bool bend = rows.has("bending"), comp = rows.has("compression"), cut = rows.has("cutting");
