@@ -67,15 +67,17 @@ int cmd_ensemble(const EnsembleArgs& a) {
     // --from: a calibration's results; its recorded configuration is the default one (as in diagnose),
     // so that what it held fixed (a softening, a modulus, the specimen) is what the ensemble runs
     json cal;
-    if (!a.from.empty()) {
-        std::ifstream in(a.from);
-        if (!in) throw std::invalid_argument("--from " + a.from + ": cannot read the calibration results");
+    // a calibration results folder or its results.json (as diagnose --from)
+    const std::string from = !a.from.empty() && fs::is_directory(a.from) ? (fs::path(a.from) / "results.json").string() : a.from;
+    if (!from.empty()) {
+        std::ifstream in(from);
+        if (!in) throw std::invalid_argument("--from " + a.from + ": cannot read " + from + " (a calibration results folder or its results.json)");
         cal = json::parse(in);
         if (cal.value("schema_version", "") != "stalk-calibration-results/1")
-            throw std::invalid_argument(a.from + ": /schema_version must be stalk-calibration-results/1");
+            throw std::invalid_argument(from + ": /schema_version must be stalk-calibration-results/1");
     }
     const bool recorded = !a.from.empty() && a.config.empty() && cal.contains("inputs") && cal.at("inputs").contains("config");
-    const StudyConfig cfg = recorded ? config_from_json(cal.at("inputs").at("config"), a.from + " /inputs/config") : load_config(a.config);
+    const StudyConfig cfg = recorded ? config_from_json(cal.at("inputs").at("config"), from + " /inputs/config") : load_config(a.config);
     fs::path meas_path = a.measurements.empty() ? fs::path(cfg.measurements) : fs::path(a.measurements);
     if (a.measurements.empty() && !a.from.empty() && cal.contains("inputs") && cal.at("inputs").contains("measurements") &&
         cal.at("inputs").at("measurements").contains("path"))
@@ -92,10 +94,10 @@ int cmd_ensemble(const EnsembleArgs& a) {
     if (!a.from.empty()) {
         // whatever the calibration fitted (E_Pa, softening when present), by name
         const json& p = cal.at("best").at("parameters");
-        layout = parameter_layout(p, a.from + ": /best/parameters");
-        params = parameters_from_json(p, layout, a.from + ": /best/parameters");
+        layout = parameter_layout(p, from + ": /best/parameters");
+        params = parameters_from_json(p, layout, from + ": /best/parameters");
         cov = cal.at("cov");
-        source = a.from + (recorded ? " (and its configuration)" : "");
+        source = from + (recorded ? " (and its configuration)" : "");
     }
     if (a.cov) cov = *a.cov;
     const MaterialSpec mat = material_at(lab, params, cov, layout);

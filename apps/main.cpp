@@ -284,7 +284,7 @@ int main(int argc, char** argv) {
     CLI::App* ens = cli.add_subcommand("ensemble", "N seeds of each test at given parameters: bands, statistics, scatter test (MPI-aware)");
     ens->add_option("--config", ens_a.config, "study configuration (JSON)")->check(CLI::ExistingFile);
     ens->add_option("--out", ens_a.out, "results folder")->required();
-    ens->add_option("--from", ens_a.from, "a calibration's results.json (default: the config's strengths)")->check(CLI::ExistingFile);
+    ens->add_option("--from", ens_a.from, "a calibration results folder or its results.json (default: the config's strengths)")->check(CLI::ExistingPath);
     ens->add_option("--measurements", ens_a.measurements, "measured set folder (grid and comparison)")->check(CLI::ExistingDirectory);
     ens->add_option("--members", ens_a.members, "number of seeds")->check(CLI::Range(2, 100000))->capture_default_str();
     ens->add_option("--base-seed", ens_a.base_seed, "member seeds are derived from it")->capture_default_str();

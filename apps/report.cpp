@@ -441,6 +441,15 @@ int cmd_report(const ReportArgs& a) {
         for (auto it = eb.begin(); it != eb.end(); ++it)
             md << "| " << it.key() << " | " << cell(ec.at(it.key())) << " | " << cell(*it) << " | " << cell(ea.at(it.key())) << " |\n";
         md << "\n";
+        if (d.contains("noise") && d.at("noise").contains("tests")) {  // since session 20
+            md << "Evidence per test (rows, and what they are worth as independent rows under the noise covariance):";
+            const char* sep = " ";
+            for (auto it = d.at("noise").at("tests").begin(); it != d.at("noise").at("tests").end(); ++it) {
+                md << sep << it.key() << " " << it->at("rows").get<int>() << " (" << fmt_g(it->at("effective_rows").get<double>()) << ")";
+                sep = ", ";
+            }
+            md << ".\n\n";
+        }
         int round = 0;
         for (const json& r : d.at("rounds")) {
             // an attempt after a refusal (diagnosis.fallback_candidates) shares its round's screening

@@ -203,7 +203,11 @@ struct Context {
                 rb(a) = r(static_cast<Eigen::Index>(idx[a]));
                 for (Eigen::Index b = 0; b < m; ++b) B(a, b) = sigma(static_cast<Eigen::Index>(idx[a]), static_cast<Eigen::Index>(idx[b]));
             }
-            e.chi2 = rb.dot(B.llt().solve(rb));
+            const Eigen::LLT<Eigen::MatrixXd> block(B);
+            e.chi2 = rb.dot(block.solve(rb));
+            // the block's innovations L_B^-1 r_B: white under "no misfit" whatever the correlation along the
+            // curve, so the residual's noise tests use them (ResidualStats::decorrelated)
+            const Eigen::VectorXd zb = block.matrixL().solve(rb);
             s.errors.push_back(e);
             std::vector<double> x, meas, sim, sig;
             std::vector<int> br;
@@ -214,7 +218,8 @@ struct Context {
                 sig.push_back(std::sqrt(sigma(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(i))));
                 br.push_back(rows.branch[i]);
             }
-            s.residual_stats.push_back(residual_stats(t, x, meas, sim, sig, br, opt.alpha));
+            s.residual_stats.push_back(residual_stats(t, x, meas, sim, sig, br, opt.alpha,
+                                                      std::vector<double>(zb.data(), zb.data() + zb.size())));
         }
         return s;
     }

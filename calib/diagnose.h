@@ -16,7 +16,12 @@
 //         (n_m specimens, set.json's n_specimens, 1 if absent);
 //   sd_m  the measured per-point standard deviation across specimens (curve column *_sd, cutting sd):
 //         the measured mean's pointwise variance is sd_m^2/n_m; the part the model's scatter does not
-//         explain is taken as independent measurement error;
+//         explain, e_i = max(0, sd_m^2/n_m - C_ii/n_m), is independent from row to row unless the curve
+//         states a correlation length l (set.json's sd_correlation_length): then rows i, j of the same
+//         test and branch share sqrt(e_i e_j) exp(-|x_i - x_j| / l) (specimen-to-specimen scatter is
+//         smooth along a curve: a stiffer specimen is stiffer over the whole elastic range; taken as
+//         independent, 200 rows of one curve count as 200 independent pieces of evidence against one
+//         cutting work);
 //   floor noise_floor x the largest |y_m| of the test (keeps Sigma positive definite).
 // Whitening: Sigma = L L^T, z = L^-1 r; chi2 = z^T z. Per test: the same with that test's block.
 //
@@ -79,6 +84,9 @@ struct OutputRows {
     std::vector<double> measured;     ///< y_m
     std::vector<double> measured_sd;  ///< sd_m across specimens (0 if the data give none)
     std::vector<double> n_measured;   ///< n_m: specimens behind the measured mean (>= 1)
+    /// correlation length of sd_m along the test's curve, in the unit of x (MeasuredCurve::sd_correlation_length;
+    /// 0 = independent, the cutting row)
+    std::vector<double> sd_correlation_length;
     std::size_t size() const { return measured.size(); }
     std::vector<std::size_t> rows_of(const std::string& t) const;
     bool has(const std::string& t) const { return !rows_of(t).empty(); }
@@ -377,9 +385,13 @@ nlohmann::json to_json(const Diagnosis& d);
 /// Sample covariance of the columns of `samples` (rows x N) shrunk to its diagonal with the
 /// Schaefer-Strimmer intensity; returns the intensity in `lambda`.
 Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda);
-/// Sigma of the file comment.
+/// Sigma of the file comment. rows.sd_correlation_length may be empty (every row independent) or hold one
+/// value per row; otherwise std::invalid_argument.
 Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
                                  double noise_floor);
+/// How many independent rows a block of Sigma is worth: (tr B)^2 / |B|_F^2 (the participation ratio of its
+/// eigenvalues): m for m independent rows of equal variance, 1 for m fully correlated ones; 0 for a zero block.
+double effective_rows(const Eigen::MatrixXd& block);
 /// Score statistics of the candidate signatures S (rows x m, per unit gamma) against residual r,
 /// with the columns of J (rows x p) projected out, under covariance Sigma; alpha: the family-wise level
 /// the detection limits refer to.

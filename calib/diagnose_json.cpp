@@ -49,7 +49,10 @@ nlohmann::json state_json(const FitState& s, const std::vector<std::string>& the
         nlohmann::json regions = nlohmann::json::array();
         for (const ResidualRegion& g : r.regions)
             regions.push_back({{"name", g.name}, {"points", g.points}, {"rms_whitened", g.rms_whitened}, {"mean_whitened", g.mean_whitened}});
-        res[r.test] = {{"chi2_pointwise", r.chi2},      {"chi2_pointwise_p", r.chi2_p}, {"lag1_autocorrelation", r.lag1_autocorrelation},
+        // the noise tests' input: the block's innovations when the caller gave them (always in diagnose; equal
+        // to the pointwise z when the test's rows are independent), else the pointwise z
+        res[r.test] = {{"whitening", r.decorrelated.empty() ? "pointwise" : "test block (innovations)"},
+                       {"chi2", r.chi2},                {"chi2_p", r.chi2_p},           {"lag1_autocorrelation", r.lag1_autocorrelation},
                        {"ljung_box_q", r.ljung_box_q},  {"ljung_box_p", r.ljung_box_p}, {"ljung_box_lags", r.ljung_box_lags},
                        {"runs", r.runs},                {"runs_z", r.runs_z},           {"runs_p", r.runs_p},
                        {"structured", r.structured},    {"regions", regions}};
@@ -125,6 +128,18 @@ nlohmann::json to_json(const Diagnosis& d) {
     nlohmann::json rows = {{"test", d.rows.test},       {"x", d.rows.x},
                            {"branch", d.rows.branch},   {"measured", d.rows.measured},
                            {"measured_sd", d.rows.measured_sd}, {"n_measured", d.rows.n_measured}};
+    if (!d.rows.sd_correlation_length.empty()) rows["sd_correlation_length"] = d.rows.sd_correlation_length;
+    // what each test's rows are worth as independent evidence under Sigma (effective_rows of its block)
+    nlohmann::json eff = nlohmann::json::object();
+    for (const std::string t : {"bending", "compression", "cutting"}) {
+        const std::vector<std::size_t> idx = d.rows.rows_of(t);
+        if (idx.empty() || d.sigma.rows() != static_cast<Eigen::Index>(d.rows.size())) continue;
+        Eigen::MatrixXd B(idx.size(), idx.size());
+        for (std::size_t a = 0; a < idx.size(); ++a)
+            for (std::size_t b = 0; b < idx.size(); ++b)
+                B(a, b) = d.sigma(static_cast<Eigen::Index>(idx[a]), static_cast<Eigen::Index>(idx[b]));
+        eff[t] = {{"rows", idx.size()}, {"effective_rows", effective_rows(B)}};
+    }
     std::vector<double> sig;
     for (Eigen::Index i = 0; i < d.sigma.rows(); ++i) sig.push_back(std::sqrt(d.sigma(i, i)));
     rows["sigma"] = sig;
@@ -145,7 +160,9 @@ nlohmann::json to_json(const Diagnosis& d) {
             {"holdout_seeds", d.holdout_seeds},
             {"not_screened_fitted", d.not_screened},
             {"noise", {{"seeds", d.noise_seeds}, {"shrinkage", d.shrinkage},
-                       {"model", "Sigma = C (1/n_s + 1/n_m) + diag(max(0, sd_m^2/n_m - C_ii/n_m)) + diag(floor^2)"}}},
+                       {"model", "Sigma = C (1/n_s + 1/n_m) + E + diag(floor^2), E_ij = sqrt(e_i e_j) exp(-|x_i - x_j| / l) "
+                                 "within a test and branch (i = j only when l = 0), e_i = max(0, sd_m^2/n_m - C_ii/n_m)"},
+                       {"tests", eff}}},
             {"rows", rows},
             {"calibrated", state_json(d.calibrated, names)},
             {"initial", state_json(d.initial, names)},

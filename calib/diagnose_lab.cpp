@@ -30,6 +30,9 @@ OutputRows output_rows(const MeasuredSet& meas) {
     const double n_set = std::max(1, meas.specimen.n_specimens);
     auto add_curve = [&](const MeasuredCurve& mc, const std::string& t) {
         const Curve c = measured_curve(mc, meas.specimen.diameter_m);
+        // rows.x is measured_curve's abscissa: a compression curve over metres becomes fractions of D
+        const double ell = mc.x_unit == "m" && t == "compression" ? mc.sd_correlation_length / meas.specimen.diameter_m
+                                                                   : mc.sd_correlation_length;
         for (std::size_t k = 0; k < c.x.size(); ++k) {
             rows.test.push_back(t);
             rows.x.push_back(c.x[k]);
@@ -37,6 +40,7 @@ OutputRows output_rows(const MeasuredSet& meas) {
             rows.measured.push_back(c.force[k]);
             rows.measured_sd.push_back(mc.y_sd.empty() ? 0.0 : mc.y_sd[k]);
             rows.n_measured.push_back(n_set);
+            rows.sd_correlation_length.push_back(ell);
         }
     };
     if (meas.bending) add_curve(*meas.bending, "bending");
@@ -48,6 +52,7 @@ OutputRows output_rows(const MeasuredSet& meas) {
         rows.measured.push_back(meas.cutting_work->mean);
         rows.measured_sd.push_back(meas.cutting_work->sd);
         rows.n_measured.push_back(std::max(1, meas.cutting_work->n_specimens));
+        rows.sd_correlation_length.push_back(0.0);
     }
     if (rows.size() == 0) throw std::invalid_argument("diagnose: the measured set " + meas.name + " has no test data");
     return rows;

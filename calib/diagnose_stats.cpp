@@ -65,13 +65,40 @@ Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& 
             const double f = 1.0 / n_seeds + 1.0 / std::sqrt(rows.n_measured[i] * rows.n_measured[j]);
             S(i, j) = seed_cov(i, j) * f;
         }
+    const bool has_length = !rows.sd_correlation_length.empty();
+    if (has_length && rows.sd_correlation_length.size() != rows.size())
+        throw std::invalid_argument("noise_covariance: sd_correlation_length has " +
+                                    std::to_string(rows.sd_correlation_length.size()) + " values for " +
+                                    std::to_string(rows.size()) + " rows");
+    // the measured scatter the model's does not explain: its variance at each row ...
+    Eigen::VectorXd excess(n);
     for (Eigen::Index i = 0; i < n; ++i) {
         const double nm = rows.n_measured[i];
-        const double excess = rows.measured_sd[i] * rows.measured_sd[i] / nm - seed_cov(i, i) / nm;
+        excess(i) = std::max(0.0, rows.measured_sd[i] * rows.measured_sd[i] / nm - seed_cov(i, i) / nm);
         const double fl = noise_floor * std::max(peak[rows.test[i]], 1e-300);
-        S(i, i) += std::max(0.0, excess) + fl * fl;
+        S(i, i) += excess(i) + fl * fl;
     }
+    // ... and, with a correlation length, its correlation exp(-|dx| / length) between rows of one test and
+    // branch (positive definite on a line, so Sigma stays so)
+    if (has_length)
+        for (Eigen::Index i = 0; i < n; ++i) {
+            const double ell = rows.sd_correlation_length[i];
+            if (!(ell > 0) || excess(i) == 0) continue;
+            for (Eigen::Index j = i + 1; j < n; ++j) {
+                if (rows.test[j] != rows.test[i] || rows.branch[j] != rows.branch[i]) continue;
+                const double c = std::sqrt(excess(i) * excess(j)) * std::exp(-std::abs(rows.x[j] - rows.x[i]) / ell);
+                S(i, j) += c;
+                S(j, i) += c;
+            }
+        }
     return S;
+}
+
+double effective_rows(const Eigen::MatrixXd& block) {
+    const double f2 = block.squaredNorm();
+    if (!(f2 > 0)) return 0.0;
+    const double tr = block.trace();
+    return tr * tr / f2;
 }
 
 std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,

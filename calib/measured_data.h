@@ -67,6 +67,11 @@ struct MeasuredCurve {
     /// loading points come first. Empty if the file has no branch column,
     /// else same length as x. Default: empty.
     std::vector<int> branch;
+    /// Correlation length of the specimen-to-specimen scatter y_sd along the curve [x_unit], >= 0:
+    /// the measured mean's deviations at two points of the same branch, dx apart, correlate as
+    /// exp(-|dx| / length) (set.json: the curve entry's optional "sd_correlation_length", a
+    /// quantity of the abscissa's dimension). 0 = independent from point to point. Default: 0.
+    double sd_correlation_length = 0.0;
     /// Path the curve was loaded from (as given), or "" if generated. Default: "".
     std::string source_file;
     /// Free-form metadata: "comments" (array of the '#' lines of the file,

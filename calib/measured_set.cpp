@@ -13,7 +13,10 @@
 //   },
 //   "tests": {                                     required, >= 1 entry
 //     "bending":     {"file": "bending.csv", "columns": ["displacement", "force"]},
-//     "compression": {"file": "compression.csv", "columns": [...]},
+//     "compression": {"file": "compression.csv", "columns": [...],
+//                     "sd_correlation_length": {"value": 10, "unit": "%"}},   optional, >= 0, the
+//                     abscissa's dimension (length for bending, ratio or length for compression):
+//                     MeasuredCurve::sd_correlation_length
 //     "cutting": {"quantity": "cutting_work", "mean": 21.92, "sd": 6.8,
 //                 "unit": "J", "n_specimens": 10}
 //   },
@@ -124,6 +127,13 @@ MeasuredCurve load_curve_entry(const Ctx& cx, const std::filesystem::path& dir, 
         }
     }
     MeasuredCurve c = load_curve_csv(csv, fmt);
+    if (const auto it = entry.find("sd_correlation_length"); it != entry.end()) {
+        // in the abscissa's own unit: a length for a curve over metres, a ratio for one over fractions of D
+        const Dimension dim = c.x_unit == "m" ? Dimension::length : Dimension::ratio;
+        if (c.y_sd.empty())
+            cx.fail(ptr + "/sd_correlation_length", "the curve has no sd column whose correlation it could describe");
+        c.sd_correlation_length = cx.quantity(entry, ptr, "sd_correlation_length", dim, false);
+    }
     c.metadata["set_entry"] = entry;
     return c;
 }

@@ -53,10 +53,11 @@ void ljung_box(const std::vector<double>& z, int lags, double& q, double& p) {
 
 ResidualStats residual_stats(const std::string& test, const std::vector<double>& x, const std::vector<double>& measured,
                              const std::vector<double>& simulated, const std::vector<double>& sigma,
-                             const std::vector<int>& branch, double alpha) {
+                             const std::vector<int>& branch, double alpha, const std::vector<double>& decorrelated) {
     const std::size_t n = x.size();
-    if (measured.size() != n || simulated.size() != n || sigma.size() != n || (!branch.empty() && branch.size() != n))
-        throw std::invalid_argument("residual_stats: x, measured, simulated, sigma (and branch) must have equal lengths");
+    if (measured.size() != n || simulated.size() != n || sigma.size() != n || (!branch.empty() && branch.size() != n) ||
+        (!decorrelated.empty() && decorrelated.size() != n))
+        throw std::invalid_argument("residual_stats: x, measured, simulated, sigma (and branch, decorrelated) must have equal lengths");
     ResidualStats s;
     s.test = test;
     s.x = x;
@@ -65,16 +66,18 @@ ResidualStats residual_stats(const std::string& test, const std::vector<double>&
         if (!(sigma[k] > 0)) throw std::invalid_argument("residual_stats: sigma must be > 0 at every point (point " + std::to_string(k) + ")");
         s.residual.push_back(measured[k] - simulated[k]);
         s.whitened.push_back(s.residual.back() / sigma[k]);
-        s.chi2 += s.whitened.back() * s.whitened.back();
     }
+    s.decorrelated = decorrelated;
+    const std::vector<double>& z = decorrelated.empty() ? s.whitened : decorrelated;  // what the noise tests see
+    for (double v : z) s.chi2 += v * v;
     s.chi2_p = n ? gsl_cdf_chisq_Q(s.chi2, static_cast<double>(n)) : 1.0;
-    runs_test(s.whitened, s.runs, s.runs_z, s.runs_p);
+    runs_test(z, s.runs, s.runs_z, s.runs_p);
     s.ljung_box_lags = static_cast<int>(std::clamp<std::size_t>(n / 5, 1, 10));
-    ljung_box(s.whitened, s.ljung_box_lags, s.ljung_box_q, s.ljung_box_p);
+    ljung_box(z, s.ljung_box_lags, s.ljung_box_q, s.ljung_box_p);
     if (n > 1) {
         double num = 0, den = 0;
-        for (std::size_t k = 0; k < n; ++k) den += s.whitened[k] * s.whitened[k];
-        for (std::size_t k = 1; k < n; ++k) num += s.whitened[k] * s.whitened[k - 1];
+        for (std::size_t k = 0; k < n; ++k) den += z[k] * z[k];
+        for (std::size_t k = 1; k < n; ++k) num += z[k] * z[k - 1];
         s.lag1_autocorrelation = den > 0 ? num / den : 0.0;
     }
     s.structured = s.runs_p < alpha || s.ljung_box_p < alpha;

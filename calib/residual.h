@@ -8,6 +8,11 @@
 //   Ljung-Box   Q = n(n+2) sum_{h=1..H} rho_h^2/(n-h), chi-square(H)         (is it autocorrelated?)
 //   regions     RMS of z in the physically meaningful parts of the curve     (where does it live?)
 // "structured" means the runs test or the Ljung-Box test rejects whiteness at `alpha`.
+// With noise correlated from point to point (diagnose: a curve's sd_correlation_length) z is
+// autocorrelated under "no misfit" too; the caller then passes the residual whitened with the full
+// covariance block (L^-1 r, L L^T the block: for a correlation along the curve, row k's innovation
+// given the rows before it), and chi2, runs, Ljung-Box and lag-1 autocorrelation are computed on it
+// instead. The regions stay on the pointwise z.
 #pragma once
 
 #include <string>
@@ -25,6 +30,7 @@ struct ResidualRegion {
 struct ResidualStats {
     std::string test;
     std::vector<double> x, residual, sigma, whitened;
+    std::vector<double> decorrelated;  ///< the caller's fully whitened residual, if given (else empty)
     double chi2 = 0, chi2_p = 1;
     double lag1_autocorrelation = 0;
     double ljung_box_q = 0, ljung_box_p = 1;
@@ -41,7 +47,8 @@ struct ResidualStats {
 /// plateau 0.05-0.35, rise > 0.35 (loading), unloading (branch 1); other tests: one region "all".
 ResidualStats residual_stats(const std::string& test, const std::vector<double>& x, const std::vector<double>& measured,
                              const std::vector<double>& simulated, const std::vector<double>& sigma,
-                             const std::vector<int>& branch, double alpha = 0.05);
+                             const std::vector<int>& branch, double alpha = 0.05,
+                             const std::vector<double>& decorrelated = {});
 
 /// Wald-Wolfowitz runs test on the signs of z (zeros dropped): number of runs, z score, two-sided p.
 void runs_test(const std::vector<double>& z, int& runs, double& z_score, double& p);

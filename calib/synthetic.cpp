@@ -119,6 +119,10 @@ void write_measured_set(const std::filesystem::path& dir, const MeasuredSet& m, 
         write_curve_csv(dir / "compression.csv", *m.compression);
         tests["compression"] = {{"file", "compression.csv"}, {"columns", {"deflection", "force", "force_sd"}}, {"reconstruction", true}};
     }
+    // a stated correlation of the scatter, in the abscissa's SI unit (m or 1)
+    for (const auto& [name, c] : {std::pair{"bending", &m.bending}, std::pair{"compression", &m.compression}})
+        if (*c && (*c)->sd_correlation_length > 0)
+            tests[name]["sd_correlation_length"] = {{"value", (*c)->sd_correlation_length}, {"unit", (*c)->x_unit}};
     if (m.cutting_work)
         tests["cutting"] = {{"quantity", "cutting_work"}, {"mean", m.cutting_work->mean}, {"sd", m.cutting_work->sd},
                             {"unit", "J"}, {"n_specimens", m.cutting_work->n_specimens}, {"reconstruction", true}};

@@ -105,7 +105,7 @@ for a, b in zip(h5, dat):
 print("plot data == HDF5 data:", len(h5), "points")
 PY
 # the modulus and the softening fitted as well (five parameters): results.json valid against the schema,
-# the parameters by name, the history's five values each; ensemble --from runs at them (its recorded
+# the parameters by name, the history's five values each; ensemble --from (the folder) runs at them (its recorded
 # parameters are the calibration's), report's table names them
 /usr/bin/python3 - "$cfg" "$out/fit5.json" <<'PY'
 import json, sys
@@ -116,7 +116,7 @@ json.dump(c, open(sys.argv[2], "w"))
 PY
 "$stalk" calibrate --cov 0.4 --config "$out/fit5.json" --measurements "$meas" --out "$out/c5" --threads 1 -q > "$out/log5a"
 grep -q "softening " "$out/log5a" && grep -q "E " "$out/log5a" || fail "calibrate does not print E and softening: $(cat "$out/log5a")"
-"$stalk" ensemble --from "$out/c5/results.json" --measurements "$meas" --members 2 --out "$out/e5" --threads 1 -q > "$out/log5b"
+"$stalk" ensemble --from "$out/c5" --measurements "$meas" --members 2 --out "$out/e5" --threads 1 -q > "$out/log5b"
 "$stalk" report --in "$out/c5" -q
 /usr/bin/python3 - "$out/c5/results.json" "$src/apps/schemas/calibration-results.schema.json" "$out/e5/ensemble.json" "$out/c5/report.md" <<'PY'
 import json, sys, jsonschema
@@ -167,6 +167,9 @@ for c in d["rounds"][0]["candidates"]:
     assert 0 <= c["p"] <= 1 and 0 <= c["p_adjusted"] <= 1 and c["rank"] in (1, 2)
 assert bool(d["found"]) == (d["conclusion"] != "no effect found"), (d["found"], d["conclusion"])
 assert set(d["initial"]["errors"]) == {"bending", "compression", "cutting"}
+# each test's rows and their worth as independent rows under Sigma: at least 1 (one row), at most the rows
+for t, e in d["noise"]["tests"].items():
+    assert e["rows"] == d["rows"]["test"].count(t) and 1 - 1e-9 <= e["effective_rows"] <= e["rows"] + 1e-9, (t, e)
 # the refit record: none for the calibrated model (no refit made it), one for every round's refit
 assert "refit" in d["calibrated"] and d["calibrated"]["refit"] is None
 for r in d["rounds"]:
@@ -175,7 +178,7 @@ for r in d["rounds"]:
         assert f["iterations"] >= 1 and f["step"] >= 0 and f["stayed_at_start"] == (f["step"] < 1e-6) and f["status"], f
 PY
 test -s "$out/d/residual_bending.csv" && test -s "$out/d/plots/diagnosis_residual_bending.png" || fail "diagnose outputs missing"
-"$stalk" report --in "$out/d" -q && grep -q "Diagnosis" "$out/d/report.md" || fail "report lacks the diagnosis"
+"$stalk" report --in "$out/d" -q && grep -q "Diagnosis" "$out/d/report.md" && grep -q "Evidence per test" "$out/d/report.md" || fail "report lacks the diagnosis"
 # Ctrl-C / SIGTERM: the run stops within one poll (about 1 % of one test), exits 130, leaves no
 # temporary folder and keeps the complete results already in --out (this diagnosis takes about 24 s on
 # one core of the development machine, the ensemble about 8 s: the signal comes after 3 and 2 s)

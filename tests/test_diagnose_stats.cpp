@@ -189,6 +189,62 @@ TEST_CASE("shrunk covariance recovers a known covariance and shrinks independent
     gsl_rng_free(rng);
 }
 
+TEST_CASE("a stated correlation length makes the measured scatter an AR(1) process along the curve", "[diagnose]") {
+    // rows on an even grid dx apart with excess variance sigma^2 (no seed covariance): the measured part of
+    // Sigma is then sigma^2 rho^|i-j| with rho = exp(-dx / l), whose inverse is known in closed form
+    const int m = 30;
+    const double dx = 0.5e-3, ell = 2e-3, sigma = 1.7, nm = 10;
+    const double rho = std::exp(-dx / ell);
+    OutputRows rows;
+    auto add = [&](const std::string& t, double x, int branch, double length) {
+        rows.test.push_back(t);
+        rows.x.push_back(x);
+        rows.branch.push_back(branch);
+        rows.measured.push_back(0.0);  // no floor: it scales with the largest |y_m|
+        rows.measured_sd.push_back(sigma * std::sqrt(nm));
+        rows.n_measured.push_back(nm);
+        rows.sd_correlation_length.push_back(length);
+    };
+    for (int k = 0; k < m; ++k) add("bending", k * dx, 0, ell);
+    for (int k = 0; k < 4; ++k) add("compression", 0.1 * k, 0, 0.2);  // loading ...
+    for (int k = 0; k < 4; ++k) add("compression", 0.1 * k, 1, 0.2);  // ... and unloading at the same x
+    add("cutting", 0.0, 0, 0.0);
+    const Eigen::Index n = static_cast<Eigen::Index>(rows.size());
+    const Eigen::MatrixXd S = noise_covariance(rows, Eigen::MatrixXd::Zero(n, n), 3, 1e-3);
+    for (int i = 0; i < m; ++i)
+        for (int j = 0; j < m; ++j) REQUIRE(S(i, j) == Approx(sigma * sigma * std::pow(rho, std::abs(i - j))).epsilon(1e-12));
+    // compression: correlated within a branch (0.1 apart, l 0.2), never across branches, tests or with the cut
+    CHECK(S(m, m + 1) == Approx(sigma * sigma * std::exp(-0.5)).epsilon(1e-12));
+    CHECK(S(m, m + 4) == 0.0);
+    CHECK(S(m + 1, m + 5) == 0.0);
+    CHECK(S(0, m) == 0.0);
+    CHECK(S(n - 1, n - 1) == Approx(sigma * sigma).epsilon(1e-12));
+    for (Eigen::Index i = 0; i < n - 1; ++i) CHECK(S(i, n - 1) == 0.0);
+    // a constant residual c over the bending rows: chi2 = c^2 / sigma^2 (m - (m - 2) rho) / (1 + rho), the
+    // sum of the AR(1) correlation matrix's tridiagonal inverse (m = 30 independent rows would give 30 c^2/sigma^2)
+    const Eigen::MatrixXd B = S.topLeftCorner(m, m);
+    const double c = 0.9;
+    const Eigen::VectorXd r = Eigen::VectorXd::Constant(m, c);
+    const double chi2 = r.dot(B.llt().solve(r));
+    CHECK(chi2 == Approx(c * c / (sigma * sigma) * (m - (m - 2) * rho) / (1 + rho)).epsilon(1e-10));
+    // effective rows: (tr B)^2 / |B|_F^2 = m^2 / (m + 2 sum_k (m - k) rho^(2k)); m when independent
+    double f2 = m;
+    for (int k = 1; k < m; ++k) f2 += 2.0 * (m - k) * std::pow(rho, 2 * k);
+    CHECK(effective_rows(B) == Approx(m * m / f2).epsilon(1e-12));
+    CHECK(effective_rows(B) < 0.5 * m);  // rho 0.78: the curve is worth fewer than half its rows
+    // without lengths (empty, or all 0) every row is independent, with the same variances
+    OutputRows independent = rows;
+    independent.sd_correlation_length.clear();
+    const Eigen::MatrixXd D = noise_covariance(independent, Eigen::MatrixXd::Zero(n, n), 3, 1e-3);
+    CHECK((D - Eigen::MatrixXd(D.diagonal().asDiagonal())).norm() == 0.0);
+    CHECK((D.diagonal() - S.diagonal()).norm() == 0.0);
+    CHECK(effective_rows(D.topLeftCorner(m, m)) == Approx(m).epsilon(1e-12));
+    independent.sd_correlation_length.assign(rows.size(), 0.0);
+    CHECK((noise_covariance(independent, Eigen::MatrixXd::Zero(n, n), 3, 1e-3) - D).norm() == 0.0);
+    independent.sd_correlation_length.resize(3);
+    CHECK_THROWS_AS(noise_covariance(independent, Eigen::MatrixXd::Zero(n, n), 3, 1e-3), std::invalid_argument);
+}
+
 TEST_CASE("score statistic is standard normal under no effect (exact covariance)", "[diagnose]") {
     // Linear model y = J beta + e, e ~ N(0, Sigma) with Sigma correlated; beta fitted by GLS; the
     // projected score of any fixed signature must then be N(0, 1).

@@ -7,7 +7,9 @@
 #include <string>
 
 #include "calib/measured_data.h"
+#include "calib/diagnose.h"
 #include "calib/measured_reference.h"
+#include "calib/synthetic.h"
 #include "temp_dir.h"
 
 #ifndef STALK_TEST_DATA_DIR
@@ -289,6 +291,54 @@ TEST_CASE("measured set: bundled cornstalk and a copy", "[measurement]") {
     check_set(load_measured_set(d));
     fs::remove(d / "compression.csv");
     require_set_error(d, "/tests/compression/file", "not found");
+}
+
+TEST_CASE("a curve's sd correlation length: read in the abscissa's unit, checked, written back", "[measurement]") {
+    const MeasuredSet real = load_measured_set(bundled_set());
+    CHECK(rel_close(real.bending->sd_correlation_length, 5e-3));       // {"value": 5, "unit": "mm"}
+    CHECK(rel_close(real.compression->sd_correlation_length, 0.1));    // {"value": 10, "unit": "%"} of D
+    // the residual loop's rows carry it, in the rows' abscissa (compression: fraction of D); the cut has none
+    const OutputRows rows = output_rows(real);
+    REQUIRE(rows.sd_correlation_length.size() == rows.size());
+    for (std::size_t i = 0; i < rows.size(); ++i)
+        REQUIRE(rows.sd_correlation_length[i] == (rows.test[i] == "bending" ? 5e-3 : rows.test[i] == "compression" ? 0.1 : 0.0));
+    MeasuredSet over_metres = real;  // a compression curve over metres: its length in metres, the rows' in D
+    for (double& x : over_metres.compression->x) x *= real.specimen.diameter_m;
+    over_metres.compression->x_unit = "m";
+    over_metres.compression->sd_correlation_length = 1.82e-3;
+    const OutputRows rows_m = output_rows(over_metres);
+    for (std::size_t i : rows_m.rows_of("compression")) REQUIRE(rows_m.sd_correlation_length[i] == Approx(0.1).epsilon(1e-12));
+
+    const testing::TempDir tmp("meas_corr");
+    const fs::path& d = tmp.path;
+    for (const char* f : {"bending.csv", "compression.csv"}) fs::copy_file(bundled_set() / f, d / f);
+    nlohmann::json base;
+    std::ifstream(bundled_set() / "set.json") >> base;
+    auto write_with = [&](const std::string& test, const nlohmann::json& length) {
+        nlohmann::json j = base;
+        if (length.is_null()) j["tests"][test].erase("sd_correlation_length");
+        else j["tests"][test]["sd_correlation_length"] = length;
+        std::ofstream(d / "set.json") << j.dump(2);
+    };
+    write_with("bending", nullptr);  // absent: independent points
+    CHECK(load_measured_set(d).bending->sd_correlation_length == 0.0);
+    write_with("bending", {{"value", 0.4}, {"unit", "cm"}});
+    CHECK(rel_close(load_measured_set(d).bending->sd_correlation_length, 4e-3));
+    write_with("bending", {{"value", -1}, {"unit", "mm"}});
+    require_set_error(d, "/tests/bending/sd_correlation_length/value", "must be >= 0");
+    write_with("bending", {{"value", 5}, {"unit", "%"}});  // a ratio for a curve over metres
+    require_set_error(d, "/tests/bending/sd_correlation_length/unit", "is not a length unit");
+    write_with("compression", {{"value", 2}, {"unit", "mm"}});  // a length for a curve over fractions of D
+    require_set_error(d, "/tests/compression/sd_correlation_length/unit", "is not a dimensionless ratio unit");
+    write_with("compression", 0.1);
+    require_set_error(d, "/tests/compression/sd_correlation_length", "must be an object");
+
+    // write_measured_set keeps it, in the abscissa's SI unit
+    const fs::path out = d / "copy";
+    write_measured_set(out, real, "copy", "test");
+    const MeasuredSet back = load_measured_set(out);
+    CHECK(rel_close(back.bending->sd_correlation_length, 5e-3));
+    CHECK(rel_close(back.compression->sd_correlation_length, 0.1));
 }
 
 TEST_CASE("bad set.json files", "[measurement]") {

@@ -89,3 +89,36 @@ TEST_CASE("runs test and Ljung-Box on hand-checked sequences", "[residual]") {
     CHECK(q == Approx(10.8).epsilon(1e-9));
     CHECK(pq < 0.01);
 }
+
+TEST_CASE("noise correlated along the curve: the tests on its innovations keep their level", "[residual]") {
+    // AR(1) noise e_k = rho e_(k-1) + sqrt(1 - rho^2) u_k, rho 0.9, unit marginal sd: no misfit, but the
+    // pointwise z = e / 1 is autocorrelated, so Ljung-Box on it rejects nearly always; the innovations
+    // (e_k - rho e_(k-1)) / sqrt(1 - rho^2) (e_0 itself), which L^-1 e gives for this covariance, are white,
+    // and the tests on them reject at about alpha (binomial sd over 400 trials 0.011; 4 sd as above).
+    Rng rng(11);
+    const int trials = 400, n = 80;
+    const double rho = 0.9, q = std::sqrt(1 - rho * rho);
+    int lb_pointwise = 0, lb_innov = 0, runs_innov = 0;
+    std::vector<double> x(n), meas(n), sim(n, 0.0), sigma(n, 1.0), innov(n);
+    for (int k = 0; k < n; ++k) x[k] = 0.001 * k;
+    for (int t = 0; t < trials; ++t) {
+        meas[0] = rng.normal();
+        for (int k = 1; k < n; ++k) meas[k] = rho * meas[k - 1] + q * rng.normal();
+        innov[0] = meas[0];
+        for (int k = 1; k < n; ++k) innov[k] = (meas[k] - rho * meas[k - 1]) / q;
+        lb_pointwise += residual_stats("bending", x, meas, sim, sigma, {}, 0.05).ljung_box_p < 0.05 ? 1 : 0;
+        const ResidualStats s = residual_stats("bending", x, meas, sim, sigma, {}, 0.05, innov);
+        lb_innov += s.ljung_box_p < 0.05 ? 1 : 0;
+        runs_innov += s.runs_p < 0.05 ? 1 : 0;
+        REQUIRE(s.whitened[5] == meas[5]);  // the regions and the plots keep the pointwise z
+        REQUIRE(s.decorrelated == innov);
+    }
+    const double sd1 = std::sqrt(0.05 * 0.95 / trials);
+    INFO("Ljung-Box pointwise " << lb_pointwise / double(trials) << ", on the innovations " << lb_innov / double(trials)
+                                << ", runs on the innovations " << runs_innov / double(trials));
+    CHECK(lb_pointwise / double(trials) > 0.9);
+    CHECK(std::abs(lb_innov / double(trials) - 0.05) < 4 * sd1);
+    CHECK(std::abs(runs_innov / double(trials) - 0.05) < 4 * sd1);
+    std::vector<double> short_innov(n - 1);
+    CHECK_THROWS_AS(residual_stats("bending", x, meas, sim, sigma, {}, 0.05, short_innov), std::invalid_argument);
+}
