@@ -34,6 +34,33 @@ LabSetup program_lab(const StudyConfig& cfg) {
     return lab;
 }
 
+/// What an evaluation at a given theta depends on, for the history's fingerprint (EvaluationLog): the
+/// configuration less what only steers the search (algorithms, budgets, tolerances, NLopt seed, the CoV
+/// list), the diagnosis section, the measurements' path and the configured strengths and CoVs (theta and
+/// `cov` replace them), plus the measured data themselves and the CoV. A resumed run whose fixed settings
+/// or data changed then runs its evaluations again instead of replaying stale ones.
+json evaluation_inputs(const StudyConfig& cfg, const MeasuredSet& meas, double cov) {
+    json j = to_json(cfg);
+    for (const char* k : {"covs", "global_algorithm", "global_evaluations", "local_algorithm", "local_evaluations",
+                          "xtol_rel", "ftol_rel", "nlopt_seed"})
+        j["calibration"].erase(k);
+    for (const char* k : {"mean_compressive_Pa", "mean_tensile_Pa", "mean_shear_Pa", "cov_compressive", "cov_tensile", "cov_shear"})
+        j["material"]["strength"].erase(k);
+    j.erase("diagnosis");
+    j.erase("measurements");
+    auto curve = [](const std::optional<MeasuredCurve>& c) {
+        return c ? json{{"x", c->x}, {"x_unit", c->x_unit}, {"y", c->y}, {"y_sd", c->y_sd}, {"branch", c->branch}} : json(nullptr);
+    };
+    j["data"] = {{"diameter_m", meas.specimen.diameter_m}, {"length_m", meas.specimen.length_m},
+                 {"mass_kg", meas.specimen.mass_kg}, {"n_specimens", meas.specimen.n_specimens},
+                 {"bending", curve(meas.bending)}, {"compression", curve(meas.compression)},
+                 {"cutting", meas.cutting_work ? json{{"mean", meas.cutting_work->mean}, {"sd", meas.cutting_work->sd},
+                                                      {"n", meas.cutting_work->n_specimens}}
+                                               : json(nullptr)}};
+    j["cov"] = cov;
+    return j;
+}
+
 namespace {
 
 constexpr const char* kSchemaVersion = "stalk-calibration-results/1";
@@ -93,6 +120,9 @@ json results_json(const CalibrationResult& r, const StudyConfig& cfg, const Meas
             {"best", {{"parameters", best}, {"objective", b.objective}, {"status", b.status},
                       {"bending", outcome_summary(b.bending)}, {"compression", outcome_summary(b.compression)},
                       {"cutting", outcome_summary(b.cutting)}}},
+            // the search's start (since session 20): the configured values, clamped into the bounds (which clamped)
+            {"start", {{"parameters", r.start.size() == cfg.calibration.space.size() ? parameters_json(cfg.calibration.space, r.start) : json(nullptr)},
+                       {"clamped", r.start_clamped}}},
             {"nlopt", {{"code", r.nlopt_code}, {"message", r.nlopt_message},
                        {"global_algorithm", cfg.calibration.optimiser.global_algorithm},
                        {"local_algorithm", cfg.calibration.optimiser.local_algorithm}}},
@@ -159,9 +189,20 @@ CalibrationResult calibrate_into(const fs::path& dir, const StudyConfig& cfg, co
     const int budget = (o.optimiser.global_algorithm.empty() ? 0 : o.optimiser.global_evaluations) +
                        (o.optimiser.local_algorithm.empty() ? 0 : o.optimiser.local_evaluations);
     o.progress = progress_printer(a.quiet, cov, budget);
-    EvaluationLog log(dir / "history.jsonl", a.resume);
-    if (!a.quiet && a.resume) std::fprintf(stderr, "resuming: %zu evaluations in %s\n", log.cached(), log.path().c_str());
+    EvaluationLog log(dir / "history.jsonl", a.resume, fingerprint(evaluation_inputs(cfg, meas, cov)));
+    if (a.resume) {  // the two warnings also when quiet
+        if (!a.quiet) std::fprintf(stderr, "resuming: %zu evaluations in %s\n", log.cached(), log.path().c_str());
+        if (log.stale() > 0)
+            std::fprintf(stderr, "resuming: %zu evaluations in %s were made with another configuration, data or CoV: "
+                                 "not replayed (they are run again)\n", log.stale(), log.path().c_str());
+        if (log.unverified() > 0)
+            std::fprintf(stderr, "resuming: %zu evaluations in %s carry no inputs fingerprint (a history from before "
+                                 "session 20): replayed unchecked\n", log.unverified(), log.path().c_str());
+    }
     const CalibrationResult r = calibrate(lab, meas, o, &log);
+    for (std::size_t k = 0; k < r.start_clamped.size(); ++k)  // also when quiet: the search did not start where configured
+        std::fprintf(stderr, "note: the configured start of %s lies outside /calibration's bounds: the search started at the bound\n",
+                     r.start_clamped[k].c_str());
     LabSetup aligned = lab;
     align_protocols(aligned, meas);
     const json j = results_json(r, cfg, meas, cov, a, aligned);

@@ -202,7 +202,8 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         o.cov = cov;
         o.stop = &g_stop_requested;
         if (!a.quiet) std::fprintf(stderr, "diagnose: calibrating at CoV %.2f first...\n", cov);
-        EvaluationLog log(out.tmp() / "calibration_history.jsonl", false);
+        // with the inputs' fingerprint, as calibrate writes it: calibrate --resume can replay this history
+        EvaluationLog log(out.tmp() / "calibration_history.jsonl", false, fingerprint(evaluation_inputs(cfg, meas, cov)));
         const CalibrationResult r = calibrate(lab, meas, o, &log);
         if (r.interrupted) throw Cancelled{};  // nothing written: the folder is removed
         params = r.best.params;

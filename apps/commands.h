@@ -17,6 +17,9 @@ extern std::atomic<bool> g_stop_requested;
 
 /// lab_setup(cfg) with its runs cancellable by g_stop_requested: what every command runs.
 LabSetup program_lab(const StudyConfig& cfg);
+/// What a calibration evaluation depends on besides theta (cmd_calibrate.cpp): its fingerprint keys the
+/// evaluation history, so that --resume replays only what the same inputs made.
+nlohmann::json evaluation_inputs(const StudyConfig& cfg, const MeasuredSet& meas, double cov);
 
 struct CalibrateArgs {
     std::string config;        ///< "" = defaults

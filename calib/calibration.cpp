@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <fcntl.h>
@@ -370,7 +371,19 @@ Evaluation evaluation_from_json(const nlohmann::json& j) {
     return e;
 }
 
-EvaluationLog::EvaluationLog(std::filesystem::path file, bool resume) : file_(std::move(file)) {
+std::string fingerprint(const nlohmann::json& j) {
+    std::uint64_t h = 14695981039346656037ull;  // FNV-1a offset basis
+    for (const unsigned char c : j.dump()) {
+        h ^= c;
+        h *= 1099511628211ull;  // FNV prime
+    }
+    char buf[17];
+    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+    return buf;
+}
+
+EvaluationLog::EvaluationLog(std::filesystem::path file, bool resume, std::string inputs)
+    : file_(std::move(file)), inputs_(std::move(inputs)) {
     if (!resume) {
         std::filesystem::remove(file_);
         return;
@@ -379,16 +392,28 @@ EvaluationLog::EvaluationLog(std::filesystem::path file, bool resume) : file_(st
     std::string line;
     while (std::getline(in, line)) {
         if (line.empty()) continue;
+        nlohmann::json j;
+        Evaluation e;
         try {  // a line cut by a crash is not valid JSON: ignore it (it is the last one)
-            const Evaluation e = evaluation_from_json(nlohmann::json::parse(line));
-            cache_[theta_key(e.theta)] = e;
+            j = nlohmann::json::parse(line);
+            e = evaluation_from_json(j);
         } catch (const std::exception&) {
+            continue;
         }
+        const auto it = j.find("inputs");
+        if (!inputs_.empty() && it != j.end() && !(it->is_string() && it->get<std::string>() == inputs_)) {
+            ++stale_;  // made with another configuration, data or CoV: run again
+            continue;
+        }
+        if (!inputs_.empty() && it == j.end()) ++unverified_;
+        cache_[theta_key(e.theta)] = e;
     }
 }
 
 void EvaluationLog::append(const Evaluation& e) {
-    const std::string line = to_json(e).dump() + "\n";
+    nlohmann::json j = to_json(e);
+    if (!inputs_.empty()) j["inputs"] = inputs_;
+    const std::string line = j.dump() + "\n";
     const int fd = ::open(file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
     if (fd < 0) throw std::runtime_error("cannot open " + file_.string() + " for appending");
     const bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size()) && ::fsync(fd) == 0;
@@ -459,7 +484,14 @@ CalibrationResult calibrate(const LabSetup& lab_in, const MeasuredSet& meas, con
     // a brittle start (s = 0) starts at the lower bound
     if (const int k = opt.space.softening_index(); k >= 0)
         x[static_cast<std::size_t>(k)] = std::log(std::max(lab.material.bond.softening, opt.space.softening_min));
-    for (unsigned k = 0; k < n; ++k) x[k] = std::clamp(x[k], lo[k], hi[k]);
+    const std::vector<std::string> symbols = opt.space.symbols();
+    for (unsigned k = 0; k < n; ++k) {
+        const double c = std::clamp(x[k], lo[k], hi[k]);
+        const bool brittle_start = static_cast<int>(k) == opt.space.softening_index() && lab.material.bond.softening == 0;
+        if (c != x[k] && !brittle_start) res.start_clamped.push_back(symbols[k]);
+        x[k] = c;
+        res.start.push_back(std::exp(c));
+    }
 
     auto run_stage = [&](const std::string& name, const std::string& algo, int budget, bool local) {
         if (algo.empty() || budget <= 0) return;

@@ -144,18 +144,30 @@ Curve measured_curve(const MeasuredCurve& m, double diameter);
 /// Score model runs against the measurements.
 Evaluation score(const ModelRuns& runs, const MeasuredSet& meas, const ObjectiveOptions& o);
 
+/// A short fingerprint of a JSON value: FNV-1a (64 bit) of its compact dump, 16 hex digits. Objects
+/// dump with their keys sorted, so the order they were built in does not matter.
+std::string fingerprint(const nlohmann::json& j);
+
 /// Append-only evaluation history (JSON lines, flushed and fsynced per line) used for --resume.
+/// `inputs` fingerprints what an evaluation depends on besides theta (configuration, measured data,
+/// CoV: the caller's choice; "" = not checked). Each line is written with it (key "inputs"); on resume
+/// a line with another fingerprint was made with other inputs and is not replayed (stale()), and a line
+/// without one (a history written before session 20) is replayed unchecked (unverified()).
 class EvaluationLog {
    public:
-    explicit EvaluationLog(std::filesystem::path file, bool resume);
+    explicit EvaluationLog(std::filesystem::path file, bool resume, std::string inputs = "");
     void append(const Evaluation& e);
     std::optional<Evaluation> lookup(const std::vector<double>& theta) const;
     std::size_t cached() const { return cache_.size(); }
+    std::size_t stale() const { return stale_; }
+    std::size_t unverified() const { return unverified_; }
     const std::filesystem::path& path() const { return file_; }
 
    private:
     std::filesystem::path file_;
+    std::string inputs_;
     std::map<std::string, Evaluation> cache_;
+    std::size_t stale_ = 0, unverified_ = 0;
 };
 
 struct CalibrationOptions {
@@ -177,6 +189,10 @@ struct CalibrationResult {
     int replayed = 0;             ///< evaluations replayed from the history file
     double wall_seconds = 0;
     MaterialSpec best_material;   ///< the calibrated material
+    std::vector<double> start;    ///< the search's start, laid out as the ParameterSpace says [Pa; s -]
+    /// symbols (ParameterSpace::symbols) of the configured start values that lay outside the bounds and were
+    /// clamped into them (a brittle start, softening 0, starting at softening_min is not listed)
+    std::vector<std::string> start_clamped;
 };
 
 CalibrationResult calibrate(const LabSetup& lab, const MeasuredSet& meas, const CalibrationOptions& opt,

@@ -7,37 +7,6 @@
 
 namespace stalk {
 
-StudyResult run_cov_study(const LabSetup& lab, const MeasuredSet& meas, const std::vector<double>& covs,
-                          const CalibrationOptions& base, const std::filesystem::path& history_dir, bool resume,
-                          const std::function<void(const StudyRow&)>& per_cov) {
-    if (covs.empty()) throw std::invalid_argument("study.covs must hold at least one CoV (got none)");
-    const auto t0 = std::chrono::steady_clock::now();
-    StudyResult s;
-    s.space = base.space;
-    for (double cov : covs) {
-        CalibrationOptions o = base;
-        o.cov = cov;
-        StudyRow row;
-        row.cov = cov;
-        std::unique_ptr<EvaluationLog> log;
-        if (!history_dir.empty()) {
-            char name[64];
-            std::snprintf(name, sizeof name, "history_cov%.2f.jsonl", cov);
-            log = std::make_unique<EvaluationLog>(history_dir / name, resume);
-        }
-        row.calibration = calibrate(lab, meas, o, log.get());
-        if (meas.cutting_work && row.calibration.best.cutting.enabled)
-            row.cutting_within_sd = std::abs(row.calibration.best.cutting.work_mean - meas.cutting_work->mean) <=
-                                    meas.cutting_work->sd;
-        s.rows.push_back(row);
-        if (per_cov) per_cov(s.rows.back());
-        if (row.calibration.interrupted) break;
-    }
-    rank_study(s);
-    s.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return s;
-}
-
 void rank_study(StudyResult& s) {
     auto best = [&s](auto error_of) {
         double cov = 0, e = INFINITY;

@@ -24,11 +24,6 @@ struct StudyResult {
     ParameterSpace space;  ///< what the calibrations fitted (the table shows E and the softening when fitted)
 };
 
-/// Calibrate at each CoV (in order). `history_dir` (may be empty) holds one history file per CoV for --resume.
-/// `per_cov` is called after each CoV with its row (for writing partial results).
-StudyResult run_cov_study(const LabSetup& lab, const MeasuredSet& meas, const std::vector<double>& covs,
-                          const CalibrationOptions& base, const std::filesystem::path& history_dir, bool resume,
-                          const std::function<void(const StudyRow&)>& per_cov = {});
 
 /// Pick the best CoV per test (smallest error) and overall (smallest objective).
 void rank_study(StudyResult& s);

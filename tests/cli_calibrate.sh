@@ -36,6 +36,25 @@ f=json.load(open('$out/first_results.json'))
 assert a['replayed']==3 and a['evaluations']==0, a['replayed']
 assert a['best']['objective']==f['best']['objective'] and a['best']['parameters']==f['best']['parameters'], (a['best'], f['best'])
 "
+# resume after a fixed setting changed (the bonds' Poisson ratio): the history's evaluations were made with
+# other inputs, so none is replayed and the run says so; a history without fingerprints (before session
+# 20) is replayed unchecked, and says that
+mkdir -p "$out/c_other" "$out/c_old"
+cp "$out/c/history.jsonl" "$out/c_other/"
+/usr/bin/python3 - "$cfg" "$out/other.json" "$out/c/history.jsonl" "$out/c_old/history.jsonl" <<'PY'
+import json, sys
+c = json.load(open(sys.argv[1])); c.setdefault("material", {}).setdefault("bond", {})["poisson"] = 0.25
+json.dump(c, open(sys.argv[2], "w"))
+with open(sys.argv[4], "w") as f:
+    for line in open(sys.argv[3]):
+        e = json.loads(line); assert len(e["inputs"]) == 16, e.get("inputs"); del e["inputs"]; f.write(json.dumps(e) + "\n")
+PY
+"$stalk" calibrate --cov 0.4 --config "$out/other.json" --measurements "$meas" --out "$out/c_other" --threads 1 -q --resume > "$out/log2b" 2> "$out/err2b"
+grep -q "3 evaluations (+0 replayed)" "$out/log2b" && grep -q "3 evaluations in .* were made with another configuration" "$out/err2b" ||
+  fail "resume with other inputs: $(cat "$out/log2b" "$out/err2b")"
+"$stalk" calibrate --cov 0.4 --config "$cfg" --measurements "$meas" --out "$out/c_old" --threads 1 -q --resume > "$out/log2c" 2> "$out/err2c"
+grep -q "0 evaluations (+3 replayed)" "$out/log2c" && grep -q "3 evaluations in .* carry no inputs fingerprint" "$out/err2c" ||
+  fail "resume of an old history: $(cat "$out/log2c" "$out/err2c")"
 
 # bad input: exit 2 with file, field and rule
 set +e

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 using namespace stalk;
@@ -139,6 +140,83 @@ TEST_CASE("calibration fits the bonds' softening together with the strengths", "
     // itself is not asserted (see the README, "Identifiability").
     CHECK(r.best.objective < 0.1);
     CHECK(r.best.objective < r.history.front().objective / 10);
+}
+
+TEST_CASE("a configured start outside the bounds is clamped and reported", "[calibration]") {
+    // S_C configured at 500 MPa, above strength_max 200 MPa; S_T and S_S inside: one evaluation, at the bound
+    const MeasuredSet meas = synthetic_measurements(small_lab(), kTruth, kCov, {7});
+    const LabSetup lab = lab_started_at({500e6, 40e6, 40e6});
+    CalibrationOptions o = small_options();
+    o.optimiser.local_evaluations = 1;
+    const CalibrationResult r = calibrate(lab, meas, o, nullptr);
+    CHECK(r.start_clamped == std::vector<std::string>{"S_C"});
+    REQUIRE(r.start.size() == 3);
+    CHECK(r.start[0] == Approx(200e6).epsilon(1e-12));
+    CHECK(r.start[1] == Approx(40e6).epsilon(1e-12));
+    REQUIRE(!r.history.empty());
+    CHECK(r.history.front().params[0] == Approx(200e6).epsilon(1e-12));  // the first evaluation is the start
+    // a brittle start with the softening fitted begins at softening_min without being reported as clamped
+    o.space.fit_softening = true;
+    LabSetup brittle = lab_started_at({60e6, 40e6, 40e6});
+    brittle.material.bond.softening = 0;
+    const CalibrationResult b = calibrate(brittle, meas, o, nullptr);
+    CHECK(b.start_clamped.empty());
+    REQUIRE(b.start.size() == 4);
+    CHECK(b.start[3] == Approx(o.space.softening_min).epsilon(1e-12));
+}
+
+TEST_CASE("the history replays only evaluations made with the same inputs", "[calibration]") {
+    // fingerprint: FNV-1a 64 of the compact dump; the key order an object was built in does not matter
+    const nlohmann::json a = {{"x", 1}, {"y", {1.5, 2.0}}};
+    nlohmann::json b;
+    b["y"] = {1.5, 2.0};
+    b["x"] = 1;
+    CHECK(fingerprint(a) == fingerprint(b));
+    CHECK(fingerprint(a).size() == 16);
+    b["x"] = 2;
+    CHECK(fingerprint(a) != fingerprint(b));
+    // references from an independent FNV-1a 64 (Python) that reproduces the published test vectors
+    // ("" cbf29ce484222325, "a" af63dc4c8601ec8c, "foobar" 85944171f73967e8)
+    CHECK(fingerprint(nlohmann::json::object()) == "08f44b07b5901a25");  // "{}"
+    CHECK(fingerprint(a) == "94c9ab19d1aa879b");                         // {"x":1,"y":[1.5,2.0]}
+
+    const testing::TempDir tmp("history_inputs");
+    const std::filesystem::path file = tmp.path / "history.jsonl";
+    Evaluation e;
+    e.theta = {std::log(60e6), std::log(40e6), std::log(20e6)};
+    e.params = {60e6, 40e6, 20e6};
+    e.objective = 1.25;
+    {
+        EvaluationLog log(file, false, "inputs-A");
+        log.append(e);
+    }
+    {
+        const EvaluationLog same(file, true, "inputs-A");
+        CHECK(same.cached() == 1);
+        CHECK(same.stale() == 0);
+        CHECK(same.unverified() == 0);
+        REQUIRE(same.lookup(e.theta));
+        CHECK(same.lookup(e.theta)->objective == 1.25);
+    }
+    {
+        const EvaluationLog other(file, true, "inputs-B");  // another configuration, data or CoV
+        CHECK(other.cached() == 0);
+        CHECK(other.stale() == 1);
+        CHECK_FALSE(other.lookup(e.theta));
+    }
+    {
+        const EvaluationLog unchecked(file, true);  // the caller checks nothing: every line replays
+        CHECK(unchecked.cached() == 1);
+        CHECK(unchecked.stale() == 0);
+    }
+    {
+        EvaluationLog old(file, false);  // a line without a fingerprint, as before session 20
+        old.append(e);
+    }
+    const EvaluationLog from_old(file, true, "inputs-A");
+    CHECK(from_old.cached() == 1);
+    CHECK(from_old.unverified() == 1);
+    CHECK(from_old.stale() == 0);
 }
 
 TEST_CASE("an interrupted calibration resumes to the same result", "[calibration][slow]") {
