@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 
 #include <fstream>
@@ -139,9 +140,21 @@ int cmd_ensemble(const EnsembleArgs& a) {
             s[v.name] = {{"mean", v.mean}, {"sd", v.sd}, {"ci_lo", v.ci_lo}, {"ci_hi", v.ci_hi}};
         scalars[t->test] = s;
     }
+    // how far along each curve the seed scatter stays correlated (1/e), to compare with a measured set's
+    // sd_correlation_length; compression's grid is in fractions of D
+    json corr = json::object();
+    std::vector<std::pair<std::string, CorrelationLength>> lengths;
+    for (const TestEnsemble* t : r.enabled()) {
+        if (!t->has_band) continue;
+        const CorrelationLength l = scatter_correlation_length(t->band);
+        lengths.emplace_back(t->test, l);
+        corr[t->test] = {{"value", std::isfinite(l.length) ? json(l.length) : json(nullptr)},
+                         {"unit", t->test == "compression" ? "1" : "m"}, {"reached", l.reached}, {"pairs", l.pairs}};
+    }
     const json j = {{"schema_version", "stalk-ensemble/1"}, {"inputs", inputs}, {"seeds", r.seeds},
                     {"members", o.members}, {"base_seed", o.base_seed}, {"mpi_ranks", r.mpi_ranks},
-                    {"wall_seconds", seconds}, {"scalars", scalars}, {"scatter_test", to_json(sc)}};
+                    {"wall_seconds", seconds}, {"scalars", scalars}, {"scatter_test", to_json(sc)},
+                    {"scatter_correlation_length", corr}};
     write_file_atomically(staged.second_stage(), [&](std::ostream& os) { os << j.dump(2) << '\n'; });
     staged.commit();
     std::printf("ensemble: %d members in %.1f s -> %s/ensemble.h5, ensemble.json\n", o.members, seconds, a.out.c_str());
@@ -154,6 +167,11 @@ int cmd_ensemble(const EnsembleArgs& a) {
     for (const BandCoverage& c : sc.coverage)
         std::printf("  %s: %.0f %% of the measured curve inside the 5-95 %% band, %.0f %% inside the simultaneous prediction band\n",
                     c.test.c_str(), 100 * c.in_quantile_band, 100 * c.in_prediction_band);
+    for (const auto& [test, l] : lengths)
+        if (std::isfinite(l.length))
+            std::printf("  %s: the seed scatter is correlated along the curve over %s%.3g %s (1/e of the correlation)\n",
+                        test.c_str(), l.reached ? "" : "more than ", test == "compression" ? 100 * l.length : 1e3 * l.length,
+                        test == "compression" ? "% of D" : "mm");
     for (const SeedConvergence& c : sc.convergence)
         std::printf("  %s: seeds needed for a mean-CI half width of %.0f %%: %d (observed), %d (1/sqrt(n) law)\n",
                     c.label.c_str(), 100 * c.target, c.n_needed_observed, c.n_needed_predicted);

@@ -109,6 +109,15 @@ PY
 test -s "$out/e/ensemble.h5" && test -s "$out/e/ensemble.json" || fail "ensemble outputs missing"
 stray=$(ls -A "$out/e" | grep -E '\.(new|tmp)\.' || true)
 [ -z "$stray" ] || fail "ensemble left staging files: $stray"
+# the seed scatter's correlation length per curve test: a length in the test's unit, at least 0
+/usr/bin/python3 - "$out/e/ensemble.json" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))["scatter_correlation_length"]
+assert set(j) == {"bending", "compression"}, j
+assert j["bending"]["unit"] == "m" and j["compression"]["unit"] == "1", j
+for t, v in j.items():
+    assert v["pairs"] > 0 and (v["value"] is None or v["value"] >= 0) and isinstance(v["reached"], bool), (t, v)
+PY
 "$stalk" report --in "$out/e" -q
 test -s "$out/e/plots/band_bending.png" || fail "band plot missing"
 h5dump -m '%.17g' -d /bending/mean -y -w 0 "$out/e/ensemble.h5" > "$out/mean.txt"

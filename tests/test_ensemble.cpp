@@ -207,6 +207,48 @@ TEST_CASE("simultaneous bands cover whole curves at the nominal rate", "[ensembl
     CHECK(mean_crit == Approx(exact_crit).epsilon(0.05));
 }
 
+TEST_CASE("the scatter's correlation length: an exponential field's own length, white noise below one step",
+          "[ensemble][bands]") {
+    // Members of an Ornstein-Uhlenbeck field on 201 points 0.1 mm apart: corr(d) = exp(-d / 1.5 mm) exactly.
+    // With 400 members a correlation near 1/e is estimated to about 0.04 per pair, the bin mean (about 185
+    // overlapping pairs) to about 0.015, i.e. 4 % of l at the crossing: 10 % is 2.5 of those.
+    const auto rng = make_rng(2026);
+    const std::size_t points = 201, members = 400;
+    const double h = 1e-4, ell = 1.5e-3, rho = std::exp(-h / ell);
+    std::vector<double> g(points);
+    for (std::size_t j = 0; j < points; ++j) g[j] = h * static_cast<double>(j);
+    const std::vector<int> branch(points, 0);
+    std::vector<std::vector<double>> ou(members, std::vector<double>(points)), white = ou, same = ou;
+    for (std::size_t k = 0; k < members; ++k) {
+        double e = gsl_ran_gaussian(rng.get(), 1.0);
+        const double common = gsl_ran_gaussian(rng.get(), 1.0);
+        for (std::size_t j = 0; j < points; ++j) {
+            if (j > 0) e = rho * e + std::sqrt(1 - rho * rho) * gsl_ran_gaussian(rng.get(), 1.0);
+            ou[k][j] = 100 + 7 * e;
+            white[k][j] = 100 + 7 * gsl_ran_gaussian(rng.get(), 1.0);
+            same[k][j] = 100 + (1 + 1e3 * g[j]) * common;  // one draw per member: correlation 1 at every distance
+        }
+    }
+    BandOptions o;
+    o.bootstrap = 100;
+    const CorrelationLength l_ou = scatter_correlation_length(compute_band(g, branch, ou, o));
+    CHECK(l_ou.reached);
+    CHECK(l_ou.pairs == static_cast<long>(points * (points - 1) / 2));
+    CHECK(l_ou.length == Approx(ell).epsilon(0.10));
+    const CorrelationLength l_white = scatter_correlation_length(compute_band(g, branch, white, o));
+    CHECK(l_white.reached);
+    CHECK(l_white.length < h);  // neighbours already uncorrelated: the crossing lies inside the first step
+    const CorrelationLength l_same = scatter_correlation_length(compute_band(g, branch, same, o));
+    CHECK_FALSE(l_same.reached);  // never falls to 1/e: the largest distance, a lower bound
+    CHECK(l_same.length == Approx(g.back()).epsilon(1e-9));
+    // two branches are never paired: the unloading half of an OU loading curve shuffled against it adds no pairs
+    std::vector<int> two(points, 0);
+    for (std::size_t j = points / 2 + 1; j < points; ++j) two[j] = 1;
+    const CorrelationLength l_two = scatter_correlation_length(compute_band(g, two, ou, o));
+    const long a = static_cast<long>(points / 2 + 1), b = static_cast<long>(points - points / 2 - 1);
+    CHECK(l_two.pairs == a * (a - 1) / 2 + b * (b - 1) / 2);
+}
+
 TEST_CASE("the band is a deterministic function of the curves and the bootstrap seed", "[ensemble][bands]") {
     const auto rng = make_rng(14);
     const std::vector<double> g = grid_of(30);
