@@ -389,8 +389,9 @@ Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda
 /// value per row; otherwise std::invalid_argument.
 Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
                                  double noise_floor);
-/// How many independent rows a block of Sigma is worth: (tr B)^2 / |B|_F^2 (the participation ratio of its
-/// eigenvalues): m for m independent rows of equal variance, 1 for m fully correlated ones; 0 for a zero block.
+/// How many independent rows a block of Sigma is worth: m^2 / |R|_F^2 with R its correlation matrix (the
+/// participation ratio of R's eigenvalues; Bretherton et al. 1999): m for m independent rows, 1 for m fully
+/// correlated ones, whatever their variances (rows of zero variance left out); 0 for a zero block.
 double effective_rows(const Eigen::MatrixXd& block);
 /// Score statistics of the candidate signatures S (rows x m, per unit gamma) against residual r,
 /// with the columns of J (rows x p) projected out, under covariance Sigma; alpha: the family-wise level

@@ -95,10 +95,18 @@ Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& 
 }
 
 double effective_rows(const Eigen::MatrixXd& block) {
-    const double f2 = block.squaredNorm();
-    if (!(f2 > 0)) return 0.0;
-    const double tr = block.trace();
-    return tr * tr / f2;
+    // on the correlation matrix: the covariance's own participation ratio mostly measures how unequal the
+    // variances are (a few rows of large variance dominate trace and norm whatever the correlation)
+    const Eigen::Index m = block.rows();
+    Eigen::VectorXd s(m);
+    Eigen::Index used = 0;
+    for (Eigen::Index i = 0; i < m; ++i) {
+        s(i) = block(i, i) > 0 ? 1.0 / std::sqrt(block(i, i)) : 0.0;
+        if (block(i, i) > 0) ++used;
+    }
+    if (used == 0) return 0.0;
+    const Eigen::MatrixXd R = s.asDiagonal() * block * s.asDiagonal();
+    return static_cast<double>(used) * static_cast<double>(used) / R.squaredNorm();
 }
 
 std::vector<CandidateScore> score_candidates(const Eigen::MatrixXd& sigma, const Eigen::VectorXd& r,

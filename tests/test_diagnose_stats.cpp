@@ -232,6 +232,11 @@ TEST_CASE("a stated correlation length makes the measured scatter an AR(1) proce
     for (int k = 1; k < m; ++k) f2 += 2.0 * (m - k) * std::pow(rho, 2 * k);
     CHECK(effective_rows(B) == Approx(m * m / f2).epsilon(1e-12));
     CHECK(effective_rows(B) < 0.5 * m);  // rho 0.78: the curve is worth fewer than half its rows
+    // a measure of correlation, not of unequal variances: rows scaled by 1 .. 1000 are worth as much
+    Eigen::VectorXd scale(m);
+    for (int k = 0; k < m; ++k) scale(k) = std::pow(1000.0, k / double(m - 1));
+    CHECK(effective_rows(scale.asDiagonal() * B * scale.asDiagonal()) == Approx(effective_rows(B)).epsilon(1e-12));
+    CHECK(effective_rows(Eigen::MatrixXd(scale.cwiseProduct(scale).asDiagonal())) == Approx(m).epsilon(1e-12));
     // without lengths (empty, or all 0) every row is independent, with the same variances
     OutputRows independent = rows;
     independent.sd_correlation_length.clear();
