@@ -9,6 +9,7 @@
 //   DIR/vtk/<test>/       VTK series of the best fit, first seed
 #include "apps/commands.h"
 #include "apps/config.h"
+#include "apps/run_output.h"
 #include "calib/cov_study.h"
 #include "calib/convergence.h"
 #include "core/atomic_file.h"
@@ -19,6 +20,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 
 namespace fs = std::filesystem;
@@ -32,6 +34,21 @@ LabSetup program_lab(const StudyConfig& cfg) {
     LabSetup lab = lab_setup(cfg);
     lab.run.cancel = &g_stop_requested;
     return lab;
+}
+
+json read_calibration_results(const std::string& from, fs::path& file) {
+    file = fs::is_directory(from) ? fs::path(from) / "results.json" : fs::path(from);
+    std::ifstream in(file);
+    if (!in) throw UsageError("--from " + from + ": cannot read " + file.string() + " (a calibration results folder or its results.json)");
+    json r;
+    try {
+        r = json::parse(in);
+    } catch (const json::exception& e) {
+        throw UsageError(file.string() + ": not valid JSON (" + e.what() + ")");
+    }
+    if (r.value("schema_version", "") != "stalk-calibration-results/1")
+        throw UsageError(file.string() + ": /schema_version must be \"stalk-calibration-results/1\"");
+    return r;
 }
 
 /// What an evaluation at a given theta depends on, for the history's fingerprint (EvaluationLog): the

@@ -35,20 +35,6 @@ namespace stalk::app {
 
 namespace {
 
-json read_results(const std::string& from, fs::path& file) {
-    file = fs::is_directory(from) ? fs::path(from) / "results.json" : fs::path(from);
-    std::ifstream in(file);
-    if (!in) throw UsageError("--from " + from + ": cannot read " + file.string() + " (a calibration results folder or its results.json)");
-    json r;
-    try {
-        r = json::parse(in);
-    } catch (const json::exception& e) {
-        throw UsageError(file.string() + ": not valid JSON (" + e.what() + ")");
-    }
-    if (r.value("schema_version", "") != "stalk-calibration-results/1")
-        throw UsageError(file.string() + ": /schema_version must be \"stalk-calibration-results/1\"");
-    return r;
-}
 
 void write_residual_csv(const fs::path& file, const Diagnosis& d, const std::string& test) {
     CsvTable t;
@@ -177,7 +163,7 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     json calibration = nullptr;
     if (!a.from.empty()) {
         fs::path file;
-        const json r = read_results(a.from, file);
+        const json r = read_calibration_results(a.from, file);
         cfg = a.config.empty() ? config_from_json(r.at("inputs").at("config"), file.string() + " /inputs/config") : load_config(a.config);
         // the parameters the configuration fits (/calibration/fit_modulus, fit_softening), by name
         params = parameters_from_json(r.at("best").at("parameters"), cfg.calibration.space, file.string() + ": /best/parameters");

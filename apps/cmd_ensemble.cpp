@@ -24,7 +24,6 @@
 #include <cmath>
 #include <cstdio>
 
-#include <fstream>
 #include <iostream>
 
 namespace fs = std::filesystem;
@@ -68,15 +67,9 @@ int cmd_ensemble(const EnsembleArgs& a) {
     // --from: a calibration's results; its recorded configuration is the default one (as in diagnose),
     // so that what it held fixed (a softening, a modulus, the specimen) is what the ensemble runs
     json cal;
-    // a calibration results folder or its results.json (as diagnose --from)
-    const std::string from = !a.from.empty() && fs::is_directory(a.from) ? (fs::path(a.from) / "results.json").string() : a.from;
-    if (!from.empty()) {
-        std::ifstream in(from);
-        if (!in) throw std::invalid_argument("--from " + a.from + ": cannot read " + from + " (a calibration results folder or its results.json)");
-        cal = json::parse(in);
-        if (cal.value("schema_version", "") != "stalk-calibration-results/1")
-            throw std::invalid_argument(from + ": /schema_version must be stalk-calibration-results/1");
-    }
+    fs::path from_file;  // a calibration results folder or its results.json (as diagnose --from)
+    if (!a.from.empty()) cal = read_calibration_results(a.from, from_file);
+    const std::string from = from_file.string();
     const bool recorded = !a.from.empty() && a.config.empty() && cal.contains("inputs") && cal.at("inputs").contains("config");
     const StudyConfig cfg = recorded ? config_from_json(cal.at("inputs").at("config"), from + " /inputs/config") : load_config(a.config);
     fs::path meas_path = a.measurements.empty() ? fs::path(cfg.measurements) : fs::path(a.measurements);

@@ -17,6 +17,10 @@ extern std::atomic<bool> g_stop_requested;
 
 /// lab_setup(cfg) with its runs cancellable by g_stop_requested: what every command runs.
 LabSetup program_lab(const StudyConfig& cfg);
+/// A calibration's results.json, from its folder or the file itself (`--from` of diagnose and ensemble):
+/// `file` is set to the path read. UsageError naming the path and the rule when it cannot be read, is not
+/// JSON or is not stalk-calibration-results/1.
+nlohmann::json read_calibration_results(const std::string& from, std::filesystem::path& file);
 /// What a calibration evaluation depends on besides theta (cmd_calibrate.cpp): its fingerprint keys the
 /// evaluation history, so that --resume replays only what the same inputs made.
 nlohmann::json evaluation_inputs(const StudyConfig& cfg, const MeasuredSet& meas, double cov);

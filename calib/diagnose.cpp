@@ -196,13 +196,8 @@ struct Context {
                 e.noise_error = std::sqrt(vs / static_cast<double>(idx.size())) / scale;
             }
             // chi2 of the block
-            const Eigen::Index m = static_cast<Eigen::Index>(idx.size());
-            Eigen::MatrixXd B(m, m);
-            Eigen::VectorXd rb(m);
-            for (Eigen::Index a = 0; a < m; ++a) {
-                rb(a) = r(static_cast<Eigen::Index>(idx[a]));
-                for (Eigen::Index b = 0; b < m; ++b) B(a, b) = sigma(static_cast<Eigen::Index>(idx[a]), static_cast<Eigen::Index>(idx[b]));
-            }
+            const Eigen::MatrixXd B = sigma(idx, idx);
+            const Eigen::VectorXd rb = r(idx);
             const Eigen::LLT<Eigen::MatrixXd> block(B);
             e.chi2 = rb.dot(block.solve(rb));
             // the block's innovations L_B^-1 r_B: white under "no misfit" whatever the correlation along the

@@ -134,11 +134,7 @@ nlohmann::json to_json(const Diagnosis& d) {
     for (const std::string t : {"bending", "compression", "cutting"}) {
         const std::vector<std::size_t> idx = d.rows.rows_of(t);
         if (idx.empty() || d.sigma.rows() != static_cast<Eigen::Index>(d.rows.size())) continue;
-        Eigen::MatrixXd B(idx.size(), idx.size());
-        for (std::size_t a = 0; a < idx.size(); ++a)
-            for (std::size_t b = 0; b < idx.size(); ++b)
-                B(a, b) = d.sigma(static_cast<Eigen::Index>(idx[a]), static_cast<Eigen::Index>(idx[b]));
-        eff[t] = {{"rows", idx.size()}, {"effective_rows", effective_rows(B)}};
+        eff[t] = {{"rows", idx.size()}, {"effective_rows", effective_rows(d.sigma(idx, idx))}};
     }
     std::vector<double> sig;
     for (Eigen::Index i = 0; i < d.sigma.rows(); ++i) sig.push_back(std::sqrt(d.sigma(i, i)));
