@@ -259,15 +259,19 @@ int cmd_make_synthetic(const SyntheticArgs& a) {
     s.noise_seed = a.noise_seed;
     s.bending_travel = a.bending_travel;
     s.compression_deflection = a.compression_deflection;
+    s.specimen_curves = a.specimen_curves;
     s.name = fs::path(a.out).filename().string();
     validate(s);
-    if (!a.quiet) std::fprintf(stderr, "make-synthetic: %d specimens x 3 tests...\n", a.specimens);
-    const MeasuredSet m = make_synthetic_set(program_lab(cfg), s);
+    // the output's rules before the simulations, so that a bad --out or --truth costs nothing
     if (fs::exists(a.out) && (!fs::is_directory(a.out) || (!fs::is_empty(a.out) && !fs::exists(fs::path(a.out) / "set.json"))))
         throw UsageError("--out " + a.out + ": exists and is not a measured set (no set.json); refusing to replace it");
-    const fs::path rel = fs::absolute(a.truth_out).lexically_normal().lexically_relative(fs::absolute(a.out).lexically_normal());
-    if (!a.truth_out.empty() && !rel.empty() && *rel.begin() != "..")
+    // (fs::absolute of an empty path throws: without --truth there is nothing to check)
+    const fs::path rel = a.truth_out.empty() ? fs::path()
+                                             : fs::absolute(a.truth_out).lexically_normal().lexically_relative(fs::absolute(a.out).lexically_normal());
+    if (!rel.empty() && *rel.begin() != "..")
         throw UsageError("--truth " + a.truth_out + ": must not lie inside the data folder " + a.out + " (the data must not say what is in them)");
+    if (!a.quiet) std::fprintf(stderr, "make-synthetic: %d specimens x 3 tests...\n", a.specimens);
+    const MeasuredSet m = make_synthetic_set(program_lab(cfg), s);
     const fs::path tmp = fs::path(a.out).string() + ".tmp";
     fs::remove_all(tmp);
     write_measured_set(tmp, m, "SYNTHETIC measured set made by the stalk toolkit; not laboratory data.",

@@ -66,12 +66,19 @@ struct SyntheticArgs {
     std::uint64_t noise_seed = 1;
     std::optional<double> cov;
     double bending_travel = 0.006, compression_deflection = 0.4;
+    bool specimen_curves = false;  ///< one curve file per specimen instead of their mean (SyntheticSpec)
     bool quiet = false;
     int threads = 0;
     std::string command;
 };
 
+struct MeasurementsArgs {
+    std::string in;     ///< measured set folder (holds set.json)
+    bool json = false;  ///< the summary as JSON instead of text
+};
+
 int cmd_calibrate(const CalibrateArgs& a);
+int cmd_measurements(const MeasurementsArgs& a);
 int cmd_diagnose(const DiagnoseArgs& a);
 int cmd_make_synthetic(const SyntheticArgs& a);
 int cmd_ensemble(const EnsembleArgs& a);

@@ -9,9 +9,11 @@
 //   stalk study --out DIR [--cov X] [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
 //   stalk convergence [--out DIR] [--config FILE] [--threads N] [--cov X] [--seeds 1 2 3] [--test T ...]
 //   stalk report --in DIR [--quiet]
+//   stalk measurements --in DIR [--json]
 //   stalk diagnose --out DIR (--from CALIBRATION_DIR | --cov X) [--config FILE] [--measurements DIR] [--threads N] [--quiet]
 //   stalk make-synthetic --out DIR [--truth FILE] [--effect NAME=VALUE ...] [--specimens N] [--first-seed S]
 //                        [--noise F] [--noise-seed S] [--cov X] [--bending-travel M] [--compression-deflection F] [--config FILE]
+//                        [--specimen-curves]
 //   [mpirun -np K] stalk ensemble --out DIR [--from results.json] [--members N] [--base-seed S] [--cov X] [--config FILE]
 //
 // Exit codes: 0 success, 1 unexpected failure (I/O, internal), 2 bad input (command line, config,
@@ -329,8 +331,15 @@ int main(int argc, char** argv) {
     syn->add_option("--bending-travel", syn_a.bending_travel, "bending curve end [m]")->check(CLI::PositiveNumber)->capture_default_str();
     syn->add_option("--compression-deflection", syn_a.compression_deflection, "compression curve end [fraction of D]")
         ->check(CLI::Range(0.01, 0.9))->capture_default_str();
+    syn->add_flag("--specimen-curves", syn_a.specimen_curves,
+                  "one curve file per specimen (each with its own noise) instead of their mean; set.json lists them");
     syn->add_option("--threads", syn_a.threads, "OpenMP threads (0 = default)")->check(CLI::NonNegativeNumber);
     syn->add_flag("--quiet,-q", syn_a.quiet, "no progress output");
+
+    app::MeasurementsArgs meas_a;
+    CLI::App* meas = cli.add_subcommand("measurements", "check a measured set and say what it holds (rows, specimens, scatter, its correlation)");
+    meas->add_option("--in", meas_a.in, "measured set folder (holds set.json)")->required()->check(CLI::ExistingDirectory);
+    meas->add_flag("--json", meas_a.json, "print the summary as JSON");
 
     try {
         cli.parse(argc, argv);
@@ -360,6 +369,7 @@ int main(int argc, char** argv) {
             return app::cmd_study(study_a);
         }
         if (*rep) return app::cmd_report(rep_a);
+        if (*meas) return app::cmd_measurements(meas_a);
         if (*diag) {
             diag_a.command = command;
             if (diag_cov_opt->count()) diag_a.cov = diag_cov;

@@ -39,7 +39,7 @@ OutputRows output_rows(const MeasuredSet& meas) {
             rows.branch.push_back(c.branch.empty() ? 0 : c.branch[k]);
             rows.measured.push_back(c.force[k]);
             rows.measured_sd.push_back(mc.y_sd.empty() ? 0.0 : mc.y_sd[k]);
-            rows.n_measured.push_back(n_set);
+            rows.n_measured.push_back(mc.n_specimens > 0 ? mc.n_specimens : n_set);  // a curve's own count (specimen files)
             rows.sd_correlation_length.push_back(ell);
         }
     };

@@ -72,6 +72,13 @@ struct MeasuredCurve {
     /// exp(-|dx| / length) (set.json: the curve entry's optional "sd_correlation_length", a
     /// quantity of the abscissa's dimension). 0 = independent from point to point. Default: 0.
     double sd_correlation_length = 0.0;
+    /// Number of specimens y and y_sd come from [-], >= 0; 0 = the set's specimen count
+    /// (SpecimenFacts::n_specimens). Set when the curve is built from single-specimen curves
+    /// (set.json "specimens"). Default: 0.
+    int n_specimens = 0;
+    /// The single-specimen curves this mean curve was built from (calib/measured_specimens.h), each on its
+    /// own abscissa, in the order given; empty when the set gives the mean curve itself. Default: empty.
+    std::vector<MeasuredCurve> specimens;
     /// Path the curve was loaded from (as given), or "" if generated. Default: "".
     std::string source_file;
     /// Free-form metadata: "comments" (array of the '#' lines of the file,

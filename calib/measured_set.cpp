@@ -17,6 +17,11 @@
 //                     "sd_correlation_length": {"value": 10, "unit": "%"}},   optional, >= 0, the
 //                     abscissa's dimension (length for bending, ratio or length for compression):
 //                     MeasuredCurve::sd_correlation_length
+//     or, instead of "file", one file per specimen (calib/measured_specimens.h):
+//     "bending": {"specimens": ["specimens/b01.csv", "specimens/b02.csv", ...],   >= 2 files
+//                 "grid_step": {"value": 0.1, "unit": "mm"}},   optional, > 0 (default: overlap / 200)
+//                 the mean, sd, count and estimated correlation length come from the files; a stated
+//                 sd_correlation_length replaces the estimate
 //     "cutting": {"quantity": "cutting_work", "mean": 21.92, "sd": 6.8,
 //                 "unit": "J", "n_specimens": 10}
 //   },
@@ -30,6 +35,7 @@
 #include <sstream>
 
 #include "calib/measured_data.h"
+#include "calib/measured_specimens.h"
 #include "calib/units.h"
 
 namespace stalk {
@@ -107,16 +113,7 @@ int line_of_byte(const std::string& text, std::size_t byte) {
     return 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(byte), '\n'));
 }
 
-MeasuredCurve load_curve_entry(const Ctx& cx, const std::filesystem::path& dir, const json& entry,
-                               const std::string& test) {
-    const std::string ptr = "/tests/" + test;
-    if (!entry.is_object()) cx.fail(ptr, "must be an object");
-    const std::string rel = cx.string(entry, ptr, "file");
-    const std::filesystem::path relp(rel);
-    if (relp.is_absolute()) cx.fail(ptr + "/file", "must be a path relative to the set directory");
-    const std::filesystem::path csv = dir / relp;
-    if (!std::filesystem::is_regular_file(csv)) cx.fail(ptr + "/file", "file '" + rel + "' not found");
-
+CurveFormat entry_format(const Ctx& cx, const json& entry, const std::string& ptr, const std::string& test) {
     CurveFormat fmt = CurveFormat::for_test(test);
     if (const auto it = entry.find("columns"); it != entry.end()) {
         if (!it->is_array()) cx.fail(ptr + "/columns", "must be an array of column names");
@@ -126,9 +123,57 @@ MeasuredCurve load_curve_entry(const Ctx& cx, const std::filesystem::path& dir, 
             fmt.required_columns.push_back((*it)[i].get<std::string>());
         }
     }
-    MeasuredCurve c = load_curve_csv(csv, fmt);
+    return fmt;
+}
+
+std::filesystem::path entry_file(const Ctx& cx, const std::filesystem::path& dir, const json& v, const std::string& ptr) {
+    if (!v.is_string() || v.get_ref<const std::string&>().empty()) cx.fail(ptr, "must be a non-empty string");
+    const std::string rel = v.get<std::string>();
+    const std::filesystem::path relp(rel);
+    if (relp.is_absolute()) cx.fail(ptr, "must be a path relative to the set directory");
+    const std::filesystem::path csv = dir / relp;
+    if (!std::filesystem::is_regular_file(csv)) cx.fail(ptr, "file '" + rel + "' not found");
+    return csv;
+}
+
+// a curve given as single-specimen files: their mean, spread and correlation length on a common grid
+MeasuredCurve load_specimen_curves(const Ctx& cx, const std::filesystem::path& dir, const json& entry, const std::string& ptr,
+                                   const std::string& test, const CurveFormat& fmt) {
+    const json& list = entry.at("specimens");
+    if (!list.is_array() || list.size() < 2)
+        cx.fail(ptr + "/specimens", "must be an array of at least 2 specimen files (the spread needs them)");
+    std::vector<MeasuredCurve> curves;
+    for (std::size_t k = 0; k < list.size(); ++k) {
+        curves.push_back(load_curve_csv(entry_file(cx, dir, list[k], ptr + "/specimens/" + std::to_string(k)), fmt));
+        curves.back().test = test;
+    }
+    double step = 0;
+    if (entry.contains("grid_step")) {
+        const Dimension dim = curves.front().x_unit == "m" ? Dimension::length : Dimension::ratio;
+        step = cx.quantity(entry, ptr, "grid_step", dim, true);
+    }
+    try {
+        return mean_of_specimens(curves, step);
+    } catch (const SpecimenError& e) {
+        cx.fail(e.index < 0 ? ptr + "/specimens" : ptr + "/specimens/" + std::to_string(e.index), e.rule);
+    }
+}
+
+MeasuredCurve load_curve_entry(const Ctx& cx, const std::filesystem::path& dir, const json& entry,
+                               const std::string& test) {
+    const std::string ptr = "/tests/" + test;
+    if (!entry.is_object()) cx.fail(ptr, "must be an object");
+    const CurveFormat fmt = entry_format(cx, entry, ptr, test);
+    const bool by_specimen = entry.contains("specimens");
+    if (by_specimen && entry.contains("file"))
+        cx.fail(ptr, "give either \"file\" (the mean curve) or \"specimens\" (one file per specimen), not both");
+    if (!by_specimen && entry.contains("grid_step"))
+        cx.fail(ptr + "/grid_step", "only for a curve given as \"specimens\"");
+    MeasuredCurve c = by_specimen ? load_specimen_curves(cx, dir, entry, ptr, test, fmt)
+                                  : load_curve_csv(entry_file(cx, dir, cx.member(entry, ptr, "file"), ptr + "/file"), fmt);
     if (const auto it = entry.find("sd_correlation_length"); it != entry.end()) {
-        // in the abscissa's own unit: a length for a curve over metres, a ratio for one over fractions of D
+        // in the abscissa's own unit: a length for a curve over metres, a ratio for one over fractions of D;
+        // stated beside specimen curves it replaces their estimate (which stays in the metadata)
         const Dimension dim = c.x_unit == "m" ? Dimension::length : Dimension::ratio;
         if (c.y_sd.empty())
             cx.fail(ptr + "/sd_correlation_length", "the curve has no sd column whose correlation it could describe");

@@ -1,6 +1,7 @@
 #include "calib/synthetic.h"
 
 #include "calib/effects.h"
+#include "calib/measured_specimens.h"
 #include "core/atomic_file.h"
 
 #include <gsl/gsl_randist.h>
@@ -8,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 
 namespace stalk {
@@ -68,14 +70,32 @@ MeasuredSet make_synthetic_set(const LabSetup& lab_in, const SyntheticSpec& s) {
         double peak = 0;
         for (double v : mean) peak = std::max(peak, std::abs(v));
         const double se = s.noise * peak;
+        const std::vector<std::string> comments{
+            "SYNTHETIC data made by the stalk toolkit (make-synthetic), not laboratory data",
+            s.specimen_curves ? "force = one simulated specimen plus its measurement noise"
+                              : "force = mean over " + std::to_string(s.seeds.size()) +
+                                    " simulated specimens plus measurement noise; force_sd = spread across specimens"};
+        if (s.specimen_curves) {
+            std::vector<MeasuredCurve> specs;
+            for (std::size_t j = 0; j < per.size(); ++j) {
+                MeasuredCurve sp = c;
+                sp.x = grid.x;
+                for (std::size_t k = 0; k < grid.x.size(); ++k)
+                    sp.y.push_back(per[j][k] + (se > 0 ? gsl_ran_gaussian(rng, std::sqrt(nd) * se) : 0.0));
+                sp.metadata["comments"] = comments;
+                specs.push_back(std::move(sp));
+            }
+            MeasuredCurve mc = mean_of_specimens(specs, dx);
+            mc.metadata["comments"] = nlohmann::json::array(
+                {comments[0], "force = mean of the " + std::to_string(specs.size()) + " specimen curves; force_sd = their spread"});
+            return mc;
+        }
         for (std::size_t k = 0; k < grid.x.size(); ++k) {
             c.x.push_back(grid.x[k]);
             c.y.push_back(mean[k] + (se > 0 ? gsl_ran_gaussian(rng, se) : 0.0));
             c.y_sd.push_back(std::sqrt(sd[k] + nd * se * se));
         }
-        c.metadata["comments"] = nlohmann::json::array({"SYNTHETIC data made by the stalk toolkit (make-synthetic), not laboratory data",
-                                                        "force = mean over " + std::to_string(s.seeds.size()) +
-                                                            " simulated specimens plus measurement noise; force_sd = spread across specimens"});
+        c.metadata["comments"] = comments;
         return c;
     };
     if (s.bending) m.bending = make(runs.bending, "bending", s.bending_travel, s.bending_dx);
@@ -104,25 +124,45 @@ nlohmann::json synthetic_truth(const SyntheticSpec& s) {
             {"bending_travel_m", s.bending_travel},
             {"bending_dx_m", s.bending_dx},
             {"compression_deflection", s.compression_deflection},
-            {"compression_dx", s.compression_dx}};
+            {"compression_dx", s.compression_dx},
+            {"specimen_curves", s.specimen_curves}};
 }
 
 void write_measured_set(const std::filesystem::path& dir, const MeasuredSet& m, const std::string& description,
                         const std::string& provenance) {
     std::filesystem::create_directories(dir);
     nlohmann::json tests = nlohmann::json::object();
-    if (m.bending) {
-        write_curve_csv(dir / "bending.csv", *m.bending);
-        tests["bending"] = {{"file", "bending.csv"}, {"columns", {"displacement", "force", "force_sd"}}, {"reconstruction", true}};
+    for (const auto& [name, c] : {std::pair{"bending", &m.bending}, std::pair{"compression", &m.compression}}) {
+        if (!*c) continue;
+        const MeasuredCurve& mc = **c;
+        const std::string test = name, xq = test == "bending" ? "displacement" : "deflection";
+        nlohmann::json entry;
+        double estimate = -1;  // the length the loader estimates from the specimen files itself
+        if (mc.specimens.empty()) {
+            write_curve_csv(dir / (test + ".csv"), mc);
+            entry = {{"file", test + ".csv"}, {"columns", {xq, "force", "force_sd"}}, {"reconstruction", true}};
+        } else {
+            // one file per specimen, and the grid their mean was taken on
+            std::filesystem::create_directories(dir / "specimens");
+            nlohmann::json files = nlohmann::json::array();
+            for (std::size_t k = 0; k < mc.specimens.size(); ++k) {
+                char rel[64];
+                std::snprintf(rel, sizeof rel, "specimens/%s_%02zu.csv", test.c_str(), k + 1);
+                write_curve_csv(dir / rel, mc.specimens[k]);
+                files.push_back(rel);
+            }
+            entry = {{"specimens", files}, {"columns", {xq, "force"}}, {"reconstruction", true}};
+            const auto& meta = mc.metadata;
+            if (meta.contains("specimens") && meta["specimens"].contains("grid_step"))
+                entry["grid_step"] = {{"value", meta["specimens"]["grid_step"]}, {"unit", mc.x_unit}};
+            if (meta.contains("specimens") && meta["specimens"]["sd_correlation_length_estimate"]["value"].is_number())
+                estimate = meta["specimens"]["sd_correlation_length_estimate"]["value"].get<double>();
+        }
+        // a stated correlation of the scatter, in the abscissa's SI unit (m or 1), unless the files give it
+        if (mc.sd_correlation_length > 0 && mc.sd_correlation_length != estimate)
+            entry["sd_correlation_length"] = {{"value", mc.sd_correlation_length}, {"unit", mc.x_unit}};
+        tests[test] = entry;
     }
-    if (m.compression) {
-        write_curve_csv(dir / "compression.csv", *m.compression);
-        tests["compression"] = {{"file", "compression.csv"}, {"columns", {"deflection", "force", "force_sd"}}, {"reconstruction", true}};
-    }
-    // a stated correlation of the scatter, in the abscissa's SI unit (m or 1)
-    for (const auto& [name, c] : {std::pair{"bending", &m.bending}, std::pair{"compression", &m.compression}})
-        if (*c && (*c)->sd_correlation_length > 0)
-            tests[name]["sd_correlation_length"] = {{"value", (*c)->sd_correlation_length}, {"unit", (*c)->x_unit}};
     if (m.cutting_work)
         tests["cutting"] = {{"quantity", "cutting_work"}, {"mean", m.cutting_work->mean}, {"sd", m.cutting_work->sd},
                             {"unit", "J"}, {"n_specimens", m.cutting_work->n_specimens}, {"reconstruction", true}};

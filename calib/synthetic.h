@@ -36,6 +36,11 @@ struct SyntheticSpec {
     double compression_dx = 0.02;      ///< [fraction of D]
     bool bending = true, compression = true, cutting = true;
     std::string name = "synthetic";
+    /// Write one curve per specimen instead of their mean: specimen j's curve is its simulated force on
+    /// the grid plus its own noise N(0, n_d (noise * peak)^2) per point, so that the mean of the n_d
+    /// specimens carries the noise sd noise * peak of the default mode; the set's curve is then their
+    /// mean_of_specimens on the grid (sd across the specimens, estimated correlation length). Default: false.
+    bool specimen_curves = false;
 };
 void validate(const SyntheticSpec& s);
 

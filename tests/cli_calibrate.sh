@@ -242,4 +242,33 @@ set +e
 set -e
 [ "$rc7" -eq 2 ] && test -s "$out/precious/file" || fail "make-synthetic replaced a foreign folder (rc $rc7)"
 [ "$rc8" -eq 2 ] && grep -q "must not lie inside the data folder" "$out/err8" || fail "truth inside the data accepted (rc $rc8)"
+# make-synthetic --specimen-curves: one file per specimen, and `measurements` reads them back as the set's curves
+"$stalk" make-synthetic --config "$cfg" --out "$out/syn_spec" --specimens 3 --specimen-curves -q
+test -s "$out/syn_spec/specimens/bending_03.csv" && test -s "$out/syn_spec/specimens/compression_03.csv" \
+  && test ! -e "$out/syn_spec/bending.csv" || fail "make-synthetic --specimen-curves: files $(ls -R "$out/syn_spec")"
+"$stalk" measurements --in "$out/syn_spec" > "$out/meas.txt" || fail "measurements on a specimen set: rc $?"
+grep -q "from 3 specimen files" "$out/meas.txt" || fail "measurements: $(cat "$out/meas.txt")"
+"$stalk" measurements --in "$out/syn_spec" --json > "$out/meas.json"
+/usr/bin/python3 - "$out/meas.json" <<'PY' || fail "measurements --json on a specimen set"
+import json, sys
+j = json.load(open(sys.argv[1]))
+for t in ("bending", "compression"):
+    d = j["tests"][t]
+    assert d["n_specimens"] == 3 and d["n_specimens_from"] == "specimen files", d
+    assert len(d["specimens"]["files"]) == 3, d
+    # without correlation the rows are worth themselves; with it, fewer
+    assert 1 <= d["effective_rows"] <= d["rows"], d
+PY
+# a set naming one specimen file is refused: the file, the JSON pointer and the rule, exit 2
+/usr/bin/python3 - "$out/syn_spec/set.json" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1]))
+j["tests"]["bending"]["specimens"] = j["tests"]["bending"]["specimens"][:1]
+json.dump(j, open(sys.argv[1], "w"))
+PY
+set +e
+"$stalk" measurements --in "$out/syn_spec" 2> "$out/err11"; rc11=$?
+set -e
+[ "$rc11" -eq 2 ] && grep -q "syn_spec/set.json: /tests/bending/specimens: must be an array of at least 2" "$out/err11" \
+  || fail "one specimen file accepted: rc $rc11 $(cat "$out/err11")"
 echo "cli_calibrate: all checks passed"

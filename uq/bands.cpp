@@ -186,52 +186,7 @@ ScalarStats scalar_stats(std::string name, std::string unit, std::vector<double>
 
 
 CorrelationLength scatter_correlation_length(const CurveBand& band) {
-    CorrelationLength out;
-    const std::size_t n = band.grid.size(), m = band.curves.size();
-    if (n < 2 || m < 2 || band.mean.size() != n || band.sd.size() != n) return out;
-    std::vector<double> steps;  // the loading grid's spacing
-    for (std::size_t j = 1; j < n; ++j)
-        if ((band.branch.empty() || (band.branch[j] == 0 && band.branch[j - 1] == 0)) && band.grid[j] > band.grid[j - 1])
-            steps.push_back(band.grid[j] - band.grid[j - 1]);
-    if (steps.empty()) return out;
-    std::nth_element(steps.begin(), steps.begin() + static_cast<std::ptrdiff_t>(steps.size() / 2), steps.end());
-    const double h = steps[steps.size() / 2];
-    const auto branch_of = [&](std::size_t j) { return band.branch.empty() ? 0 : band.branch[j]; };
-    std::vector<double> corr_sum, dist_sum;
-    std::vector<long> count;
-    for (std::size_t i = 0; i < n; ++i) {
-        if (!(band.sd[i] > 0)) continue;
-        for (std::size_t j = i + 1; j < n; ++j) {
-            if (!(band.sd[j] > 0) || branch_of(j) != branch_of(i)) continue;
-            const double d = std::abs(band.grid[j] - band.grid[i]);
-            double c = 0;
-            for (std::size_t k = 0; k < m; ++k) c += (band.curves[k][i] - band.mean[i]) * (band.curves[k][j] - band.mean[j]);
-            c /= static_cast<double>(m - 1) * band.sd[i] * band.sd[j];
-            const std::size_t b = static_cast<std::size_t>(std::lround(d / h));
-            if (b == 0) continue;  // a repeated abscissa (the other branch's turning point): no distance
-            if (b >= count.size()) corr_sum.resize(b + 1, 0.0), dist_sum.resize(b + 1, 0.0), count.resize(b + 1, 0);
-            corr_sum[b] += c;
-            dist_sum[b] += d;
-            ++count[b];
-            ++out.pairs;
-        }
-    }
-    if (out.pairs == 0) return out;
-    double d_prev = 0, c_prev = 1;
-    const double target = std::exp(-1.0);
-    for (std::size_t b = 1; b < count.size(); ++b) {
-        if (count[b] == 0) continue;
-        const double d = dist_sum[b] / static_cast<double>(count[b]), c = corr_sum[b] / static_cast<double>(count[b]);
-        if (c < target) {
-            out.reached = true;
-            out.length = c > 0 ? d_prev + (d - d_prev) * (std::log(c_prev) + 1.0) / (std::log(c_prev) - std::log(c))
-                               : d_prev + (d - d_prev) * (c_prev - target) / (c_prev - c);
-            return out;
-        }
-        d_prev = d, c_prev = c;
-    }
-    out.length = d_prev;  // never below 1/e: a lower bound
-    return out;
+    return correlation_length(band.grid, band.branch, band.curves, band.mean, band.sd);
 }
 
 }  // namespace stalk

@@ -37,6 +37,8 @@
 //                     far more often (0.80 instead of 0.93 in tests/test_ensemble.cpp, n = 30).
 #pragma once
 
+#include "calib/scatter_correlation.h"
+
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -79,19 +81,10 @@ struct CurveBand {
 CurveBand compute_band(const std::vector<double>& grid, const std::vector<int>& branch,
                        const std::vector<std::vector<double>>& curves, const BandOptions& o);
 
-/// How far along the curve the members' scatter stays correlated (CurveBand::curves about mean and sd).
-struct CorrelationLength {
-    double length = NAN;  ///< [grid units]; NAN when no pair of points has spread
-    bool reached = false; ///< false: no distance bin fell to 1/e, length is the largest distance (a lower bound)
-    long pairs = 0;       ///< point pairs used (same branch, both with spread)
-};
-/// The distance at which the mean correlation of two points' deviations from the ensemble mean falls to
-/// 1/e: for a correlation exp(-d / l), l itself. Pairs of one branch whose points both have spread are
-/// binned by distance (bins of the loading grid's median spacing h, centred on multiples of h); walking
-/// out from (0, 1), the first bin below 1/e is interpolated against the one before, in ln(correlation)
-/// when both are positive (exact for the exponential), else linearly. The measured curves' own
-/// correlation is not known without single-specimen curves; this one (the model's seed scatter) is
-/// what `sd_correlation_length` in a measured set can be compared with.
+/// The distance at which the mean correlation of two points' seed deviations from the ensemble mean
+/// falls to 1/e (calib/scatter_correlation.h, on CurveBand::curves about mean and sd): what
+/// `sd_correlation_length` in a measured set, stated or estimated from its specimen curves, can be
+/// compared with.
 CorrelationLength scatter_correlation_length(const CurveBand& band);
 
 /// Pointwise t-interval half widths t_{1-alpha/2, n-1} s(x)/sqrt(n) of the first `n` members.
