@@ -160,11 +160,26 @@ int cmd_ensemble(const EnsembleArgs& a) {
     for (const BandCoverage& c : sc.coverage)
         std::printf("  %s: %.0f %% of the measured curve inside the 5-95 %% band, %.0f %% inside the simultaneous prediction band\n",
                     c.test.c_str(), 100 * c.in_quantile_band, 100 * c.in_prediction_band);
-    for (const auto& [test, l] : lengths)
-        if (std::isfinite(l.length))
-            std::printf("  %s: the seed scatter is correlated along the curve over %s%.3g %s (1/e of the correlation)\n",
-                        test.c_str(), l.reached ? "" : "more than ", test == "compression" ? 100 * l.length : 1e3 * l.length,
-                        test == "compression" ? "% of D" : "mm");
+    for (const auto& [test, l] : lengths) {
+        if (!std::isfinite(l.length)) continue;
+        // the measured scatter's length beside it, in the same unit (compression: fraction of D)
+        const std::optional<MeasuredCurve>& mc = test == "bending" ? meas.bending : meas.compression;
+        std::string measured;
+        if (mc && mc->sd_correlation_length > 0) {
+            const double ml = test == "compression" && mc->x_unit == "m" ? mc->sd_correlation_length / meas.specimen.diameter_m
+                                                                         : mc->sd_correlation_length;
+            const bool stated = !mc->metadata.contains("specimens") ||
+                                (mc->metadata.contains("set_entry") && mc->metadata["set_entry"].contains("sd_correlation_length"));
+            char b[160];
+            std::snprintf(b, sizeof b, "; the measured scatter's: %.3g %s (%s)", test == "compression" ? 100 * ml : 1e3 * ml,
+                          test == "compression" ? "% of D" : "mm",
+                          stated ? "stated in set.json" : ("estimated from " + std::to_string(mc->specimens.size()) + " specimen files").c_str());
+            measured = b;
+        }
+        std::printf("  %s: the seed scatter is correlated along the curve over %s%.3g %s (1/e of the correlation)%s\n",
+                    test.c_str(), l.reached ? "" : "more than ", test == "compression" ? 100 * l.length : 1e3 * l.length,
+                    test == "compression" ? "% of D" : "mm", measured.c_str());
+    }
     for (const SeedConvergence& c : sc.convergence)
         std::printf("  %s: seeds needed for a mean-CI half width of %.0f %%: %d (observed), %d (1/sqrt(n) law)\n",
                     c.label.c_str(), 100 * c.target, c.n_needed_observed, c.n_needed_predicted);

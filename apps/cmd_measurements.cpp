@@ -59,7 +59,9 @@ json describe(const MeasuredCurve& c, int n_set) {
         const bool stated = c.metadata.contains("set_entry") && c.metadata["set_entry"].contains("sd_correlation_length");
         j["specimens"] = {{"files", s["files"]}, {"grid_step", s["grid_step"]},
                           {"sd_correlation_length_estimate", s["sd_correlation_length_estimate"]},
-                          {"length_used", stated ? "stated in set.json" : "estimated from the specimen files"}};
+                          {"length_used", stated ? "stated in set.json"
+                                                 : "estimated from the specimen files; diagnose estimates the length of the part "
+                                                   "the model's seed scatter leaves from them"}};
     } else {
         j["length_used"] = c.sd_correlation_length > 0 ? "stated in set.json" : "none (independent rows)";
     }

@@ -464,7 +464,9 @@ Diagnosis diagnose(const DiagnosisModel& model, const OutputRows& rows, const st
     const Eigen::MatrixXd noise = model.run({ModelPoint{theta0, {}}}, d.noise_seeds)[0];
     ctx.evaluations += 1;
     const Eigen::MatrixXd C = shrunk_covariance(noise, d.shrinkage);
-    d.sigma = noise_covariance(rows, C, static_cast<int>(opt.seeds.size()), opt.noise_floor);
+    const Eigen::MatrixXd centred = noise.colwise() - noise.rowwise().mean();
+    const Eigen::MatrixXd C_sample = centred * centred.transpose() / static_cast<double>(std::max<Eigen::Index>(1, noise.cols() - 1));
+    d.sigma = noise_covariance(rows, C, static_cast<int>(opt.seeds.size()), opt.noise_floor, &d.excess_correlation, &C_sample);
     ctx.sigma = d.sigma;
     ctx.llt.compute(d.sigma);
     if (ctx.llt.info() != Eigen::Success) throw std::runtime_error("diagnose: the noise covariance is not positive definite");

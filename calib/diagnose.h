@@ -61,6 +61,8 @@
 // with a jackknife standard error over the common seeds.
 #pragma once
 
+#include "calib/scatter_correlation.h"
+
 #include "calib/calibration.h"
 #include "calib/effects.h"
 #include "calib/residual.h"
@@ -70,6 +72,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
@@ -87,6 +90,10 @@ struct OutputRows {
     /// correlation length of sd_m along the test's curve, in the unit of x (MeasuredCurve::sd_correlation_length;
     /// 0 = independent, the cutting row)
     std::vector<double> sd_correlation_length;
+    /// per row, the single specimens' values there [N] when the curve was given as specimen files and
+    /// set.json states no length for it; empty otherwise (or empty altogether). noise_covariance then
+    /// estimates the correlation of the measured scatter's excess over the model's own from them.
+    std::vector<std::vector<double>> specimen_values;
     std::size_t size() const { return measured.size(); }
     std::vector<std::size_t> rows_of(const std::string& t) const;
     bool has(const std::string& t) const { return !rows_of(t).empty(); }
@@ -360,6 +367,9 @@ struct Diagnosis {
     OutputRows rows;
     DiagnoseOptions options;
     Eigen::MatrixXd sigma;     ///< noise covariance Sigma
+    /// per test given as specimen files: the correlation length of the measured scatter's excess over the
+    /// model's, estimated by noise_covariance [unit of rows.x]
+    std::map<std::string, CorrelationLength> excess_correlation;
     double shrinkage = 0;      ///< Schaefer-Strimmer intensity of C
     std::vector<std::uint64_t> noise_seeds;
     std::vector<std::uint64_t> holdout_seeds;  ///< DiagnoseOptions::holdout
@@ -386,9 +396,16 @@ nlohmann::json to_json(const Diagnosis& d);
 /// Schaefer-Strimmer intensity; returns the intensity in `lambda`.
 Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda);
 /// Sigma of the file comment. rows.sd_correlation_length may be empty (every row independent) or hold one
-/// value per row; otherwise std::invalid_argument.
+/// value per row; otherwise std::invalid_argument. Rows with specimen_values (a test whose curve came as
+/// specimen files without a stated length) take the excess's correlation length from them instead: the
+/// specimens' sample covariance less the model's per-seed covariance seed_cov, normalised by the excess
+/// variances (each pair's value clamped to [-1, 1]), walked out to 1/e as calib/scatter_correlation.h does
+/// (0 when it never has pairs); it is returned per test in `estimated` (if given). `seed_cov_sample`, if
+/// given, is the unshrunk sample covariance used for that estimate (a shrunk covariance's off-diagonals
+/// are too small and would leave a spurious correlated excess); else seed_cov.
 Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
-                                 double noise_floor);
+                                 double noise_floor, std::map<std::string, CorrelationLength>* estimated = nullptr,
+                                 const Eigen::MatrixXd* seed_cov_sample = nullptr);
 /// How many independent rows a block of Sigma is worth: m^2 / |R|_F^2 with R its correlation matrix (the
 /// participation ratio of R's eigenvalues; Bretherton et al. 1999): m for m independent rows, 1 for m fully
 /// correlated ones, whatever their variances (rows of zero variance left out); 0 for a zero block.

@@ -135,6 +135,11 @@ nlohmann::json to_json(const Diagnosis& d) {
         const std::vector<std::size_t> idx = d.rows.rows_of(t);
         if (idx.empty() || d.sigma.rows() != static_cast<Eigen::Index>(d.rows.size())) continue;
         eff[t] = {{"rows", idx.size()}, {"effective_rows", effective_rows(d.sigma(idx, idx))}};
+        if (const auto it = d.excess_correlation.find(t); it != d.excess_correlation.end())
+            eff[t]["excess_correlation_length"] = {
+                {"value", std::isfinite(it->second.length) ? nlohmann::json(it->second.length) : nlohmann::json(nullptr)},
+                {"unit", t == "compression" ? "1" : "m"}, {"reached", it->second.reached}, {"pairs", it->second.pairs},
+                {"from", "specimen files less the model's seed covariance"}};
     }
     std::vector<double> sig;
     for (Eigen::Index i = 0; i < d.sigma.rows(); ++i) sig.push_back(std::sqrt(d.sigma(i, i)));

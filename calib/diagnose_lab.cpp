@@ -2,6 +2,7 @@
 // points as output rows, and lab_model, which runs a batch of parameter points x seeds x tests as one
 // OpenMP loop of single-threaded simulations.
 #include "calib/diagnose.h"
+#include "calib/measured_specimens.h"
 
 #include "core/seeding.h"
 
@@ -31,8 +32,16 @@ OutputRows output_rows(const MeasuredSet& meas) {
     auto add_curve = [&](const MeasuredCurve& mc, const std::string& t) {
         const Curve c = measured_curve(mc, meas.specimen.diameter_m);
         // rows.x is measured_curve's abscissa: a compression curve over metres becomes fractions of D
-        const double ell = mc.x_unit == "m" && t == "compression" ? mc.sd_correlation_length / meas.specimen.diameter_m
-                                                                   : mc.sd_correlation_length;
+        // a curve of specimen files without a stated length: its rows carry the specimens' values, from which
+        // noise_covariance estimates the correlation of the scatter the model's own leaves (the length the
+        // loader estimated is that of the whole scatter, most of which the model's seed covariance may hold)
+        const bool stated = mc.metadata.is_object() && mc.metadata.contains("set_entry") &&
+                            mc.metadata["set_entry"].contains("sd_correlation_length");
+        const bool by_specimen = mc.specimens.size() >= 2 && !stated;
+        std::vector<std::vector<double>> at;  // [specimen][point]
+        if (by_specimen) at = specimens_on(mc);
+        const double own = by_specimen ? 0.0 : mc.sd_correlation_length;
+        const double ell = mc.x_unit == "m" && t == "compression" ? own / meas.specimen.diameter_m : own;
         for (std::size_t k = 0; k < c.x.size(); ++k) {
             rows.test.push_back(t);
             rows.x.push_back(c.x[k]);
@@ -41,6 +50,9 @@ OutputRows output_rows(const MeasuredSet& meas) {
             rows.measured_sd.push_back(mc.y_sd.empty() ? 0.0 : mc.y_sd[k]);
             rows.n_measured.push_back(mc.n_specimens > 0 ? mc.n_specimens : n_set);  // a curve's own count (specimen files)
             rows.sd_correlation_length.push_back(ell);
+            std::vector<double> v;
+            for (const auto& sp : at) v.push_back(sp[k]);
+            rows.specimen_values.push_back(std::move(v));
         }
     };
     if (meas.bending) add_curve(*meas.bending, "bending");
@@ -53,6 +65,7 @@ OutputRows output_rows(const MeasuredSet& meas) {
         rows.measured_sd.push_back(meas.cutting_work->sd);
         rows.n_measured.push_back(std::max(1, meas.cutting_work->n_specimens));
         rows.sd_correlation_length.push_back(0.0);
+        rows.specimen_values.emplace_back();
     }
     if (rows.size() == 0) throw std::invalid_argument("diagnose: the measured set " + meas.name + " has no test data");
     return rows;

@@ -52,7 +52,11 @@ Eigen::MatrixXd shrunk_covariance(const Eigen::MatrixXd& samples, double& lambda
 }
 
 Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& seed_cov, int n_seeds,
-                                 double noise_floor) {
+                                 double noise_floor, std::map<std::string, CorrelationLength>* estimated,
+                                 const Eigen::MatrixXd* seed_cov_sample) {
+    const Eigen::MatrixXd& Cs = seed_cov_sample ? *seed_cov_sample : seed_cov;  // for the excess's correlation
+    if (Cs.rows() != seed_cov.rows() || Cs.cols() != seed_cov.cols())
+        throw std::invalid_argument("noise_covariance: the sample seed covariance's size does not match");
     const Eigen::Index n = static_cast<Eigen::Index>(rows.size());
     if (seed_cov.rows() != n || seed_cov.cols() != n)
         throw std::invalid_argument("noise_covariance: covariance size does not match the rows");
@@ -78,11 +82,55 @@ Eigen::MatrixXd noise_covariance(const OutputRows& rows, const Eigen::MatrixXd& 
         const double fl = noise_floor * std::max(peak[rows.test[i]], 1e-300);
         S(i, i) += excess(i) + fl * fl;
     }
+    // ... its correlation length per row: stated, or for a test given as specimen files estimated from the
+    // specimens' covariance less the model's (the part of the measured scatter the model's leaves)
+    std::vector<double> length(static_cast<std::size_t>(n), 0.0);
+    if (has_length) length = rows.sd_correlation_length;
+    if (rows.specimen_values.size() == rows.size()) {
+        std::map<std::string, std::vector<std::size_t>> by_test;
+        for (std::size_t i = 0; i < rows.size(); ++i)
+            if (rows.specimen_values[i].size() >= 2) by_test[rows.test[i]].push_back(i);
+        for (const auto& [t, idx] : by_test) {
+            const std::size_t ns = rows.specimen_values[idx.front()].size();
+            std::vector<double> x, mean;
+            std::vector<int> br;
+            for (std::size_t i : idx) {
+                if (rows.specimen_values[i].size() != ns)
+                    throw std::invalid_argument("noise_covariance: test " + t + " has rows with different specimen counts");
+                x.push_back(rows.x[i]);
+                br.push_back(rows.branch[i]);
+                double m = 0;
+                for (double v : rows.specimen_values[i]) m += v / static_cast<double>(ns);
+                mean.push_back(m);
+            }
+            auto cov = [&](std::size_t a, std::size_t b) {  // the specimens' sample covariance of rows idx[a], idx[b]
+                double c = 0;
+                for (std::size_t k = 0; k < ns; ++k)
+                    c += (rows.specimen_values[idx[a]][k] - mean[a]) * (rows.specimen_values[idx[b]][k] - mean[b]);
+                return c / static_cast<double>(ns - 1);
+            };
+            std::vector<double> ex(idx.size());  // per-specimen excess variance
+            for (std::size_t a = 0; a < idx.size(); ++a) {
+                const auto ia = static_cast<Eigen::Index>(idx[a]);
+                ex[a] = cov(a, a) - Cs(ia, ia);
+            }
+            const CorrelationLength l = correlation_length_of(x, br, [&](std::size_t a, std::size_t b) -> std::optional<double> {
+                if (!(ex[a] > 0) || !(ex[b] > 0)) return std::nullopt;
+                const auto ia = static_cast<Eigen::Index>(idx[a]), ib = static_cast<Eigen::Index>(idx[b]);
+                // clamped: where the excess is small beside the model's scatter the difference is mostly
+                // sampling noise, and a pair must not weigh more than a perfect correlation would
+                return std::clamp((cov(a, b) - Cs(ia, ib)) / std::sqrt(ex[a] * ex[b]), -1.0, 1.0);
+            });
+            const double ell = std::isfinite(l.length) ? l.length : 0.0;
+            for (std::size_t i : idx) length[i] = ell;
+            if (estimated) (*estimated)[t] = l;
+        }
+    }
     // ... and, with a correlation length, its correlation exp(-|dx| / length) between rows of one test and
     // branch (positive definite on a line, so Sigma stays so)
-    if (has_length)
+    if (has_length || rows.specimen_values.size() == rows.size())
         for (Eigen::Index i = 0; i < n; ++i) {
-            const double ell = rows.sd_correlation_length[i];
+            const double ell = length[static_cast<std::size_t>(i)];
             if (!(ell > 0) || excess(i) == 0) continue;
             for (Eigen::Index j = i + 1; j < n; ++j) {
                 if (rows.test[j] != rows.test[i] || rows.branch[j] != rows.branch[i]) continue;

@@ -19,7 +19,8 @@
 //                     MeasuredCurve::sd_correlation_length
 //     or, instead of "file", one file per specimen (calib/measured_specimens.h):
 //     "bending": {"specimens": ["specimens/b01.csv", "specimens/b02.csv", ...],   >= 2 files
-//                 "grid_step": {"value": 0.1, "unit": "mm"}},   optional, > 0 (default: overlap / 200)
+//                 "grid_step": {"value": 0.1, "unit": "mm"},   optional, > 0 (default: overlap / 200)
+//                 "sd_window": 2},                            optional, integer >= 0 (default 2)
 //                 the mean, sd, count and estimated correlation length come from the files; a stated
 //                 sd_correlation_length replaces the estimate
 //     "cutting": {"quantity": "cutting_work", "mean": 21.92, "sd": 6.8,
@@ -152,8 +153,14 @@ MeasuredCurve load_specimen_curves(const Ctx& cx, const std::filesystem::path& d
         const Dimension dim = curves.front().x_unit == "m" ? Dimension::length : Dimension::ratio;
         step = cx.quantity(entry, ptr, "grid_step", dim, true);
     }
+    int window = kDefaultSdWindow;
+    if (const auto it = entry.find("sd_window"); it != entry.end()) {
+        if (!it->is_number_integer() || it->get<long long>() < 0 || it->get<long long>() > 100000)
+            cx.fail(ptr + "/sd_window", "value " + it->dump() + " must be an integer >= 0 (grid points either side)");
+        window = it->get<int>();
+    }
     try {
-        return mean_of_specimens(curves, step);
+        return mean_of_specimens(curves, step, window);
     } catch (const SpecimenError& e) {
         cx.fail(e.index < 0 ? ptr + "/specimens" : ptr + "/specimens/" + std::to_string(e.index), e.rule);
     }
@@ -167,8 +174,8 @@ MeasuredCurve load_curve_entry(const Ctx& cx, const std::filesystem::path& dir, 
     const bool by_specimen = entry.contains("specimens");
     if (by_specimen && entry.contains("file"))
         cx.fail(ptr, "give either \"file\" (the mean curve) or \"specimens\" (one file per specimen), not both");
-    if (!by_specimen && entry.contains("grid_step"))
-        cx.fail(ptr + "/grid_step", "only for a curve given as \"specimens\"");
+    for (const char* key : {"grid_step", "sd_window"})
+        if (!by_specimen && entry.contains(key)) cx.fail(ptr + "/" + key, "only for a curve given as \"specimens\"");
     MeasuredCurve c = by_specimen ? load_specimen_curves(cx, dir, entry, ptr, test, fmt)
                                   : load_curve_csv(entry_file(cx, dir, cx.member(entry, ptr, "file"), ptr + "/file"), fmt);
     if (const auto it = entry.find("sd_correlation_length"); it != entry.end()) {

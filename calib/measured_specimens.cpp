@@ -42,6 +42,7 @@ Branch branch_of(const MeasuredCurve& c, int which, int index) {
 }
 
 double interpolate(const Branch& b, double x) {
+    if (x <= b.x.front()) return b.y.front();
     const auto it = std::lower_bound(b.x.begin(), b.x.end(), x);
     if (it == b.x.end()) return b.y.back();  // x equals the last point up to rounding
     const std::size_t j = static_cast<std::size_t>(it - b.x.begin());
@@ -52,10 +53,11 @@ double interpolate(const Branch& b, double x) {
 
 }  // namespace
 
-MeasuredCurve mean_of_specimens(const std::vector<MeasuredCurve>& specimens, double grid_step) {
+MeasuredCurve mean_of_specimens(const std::vector<MeasuredCurve>& specimens, double grid_step, int sd_window) {
     const std::size_t n = specimens.size();
     if (n < 2) throw SpecimenError(-1, "at least 2 specimen curves are needed for a spread (got " + std::to_string(n) + ")");
     if (!(grid_step >= 0) || !std::isfinite(grid_step)) throw SpecimenError(-1, "grid step must be >= 0 and finite");
+    if (sd_window < 0) throw SpecimenError(-1, "sd window must be >= 0 grid points (got " + std::to_string(sd_window) + ")");
     const MeasuredCurve& first = specimens.front();
     bool unloading = false;
     for (std::size_t k = 0; k < n; ++k) {
@@ -108,14 +110,25 @@ MeasuredCurve mean_of_specimens(const std::vector<MeasuredCurve>& specimens, dou
     const std::size_t m = out.x.size();
     const double nd = static_cast<double>(n);
     out.y.assign(m, 0.0);
-    out.y_sd.assign(m, 0.0);
+    std::vector<double> var(m, 0.0), sd(m, 0.0);
     for (std::size_t i = 0; i < m; ++i) {
         for (std::size_t k = 0; k < n; ++k) out.y[i] += per[k][i] / nd;
-        double v = 0;
-        for (std::size_t k = 0; k < n; ++k) v += (per[k][i] - out.y[i]) * (per[k][i] - out.y[i]);
-        out.y_sd[i] = std::sqrt(v / (nd - 1));
+        for (std::size_t k = 0; k < n; ++k) var[i] += (per[k][i] - out.y[i]) * (per[k][i] - out.y[i]) / (nd - 1);
+        sd[i] = std::sqrt(var[i]);
     }
-    const CorrelationLength l = correlation_length(out.x, out.branch, per, out.y, out.y_sd);
+    // the variance pooled over the window, within the point's branch
+    const auto branch_at = [&](std::size_t i) { return out.branch.empty() ? 0 : out.branch[i]; };
+    out.y_sd.assign(m, 0.0);
+    const std::size_t w = static_cast<std::size_t>(sd_window);
+    for (std::size_t i = 0; i < m; ++i) {
+        double s = 0;
+        std::size_t used = 0;
+        for (std::size_t j = i >= w ? i - w : 0; j <= std::min(m - 1, i + w); ++j)
+            if (branch_at(j) == branch_at(i)) s += var[j], ++used;
+        out.y_sd[i] = std::sqrt(s / static_cast<double>(used));
+    }
+    // the correlation of the deviations is normalised by the pointwise sds (a correlation stays within [-1, 1])
+    const CorrelationLength l = correlation_length(out.x, out.branch, per, out.y, sd);
     out.sd_correlation_length = std::isfinite(l.length) ? l.length : 0.0;
     nlohmann::json files = nlohmann::json::array();
     for (const MeasuredCurve& c : specimens) files.push_back(c.source_file);
@@ -123,11 +136,30 @@ MeasuredCurve mean_of_specimens(const std::vector<MeasuredCurve>& specimens, dou
     out.metadata["specimens"] = {{"count", n},
                                  {"files", files},
                                  {"grid_step", step_used},
+                                 {"sd_window", sd_window},
+                                 {"sd_pointwise", sd},
                                  {"x_unit", out.x_unit},
                                  {"sd_correlation_length_estimate",
                                   {{"value", std::isfinite(l.length) ? nlohmann::json(l.length) : nlohmann::json(nullptr)},
                                    {"reached", l.reached},
                                    {"pairs", l.pairs}}}};
+    return out;
+}
+
+std::vector<std::vector<double>> specimens_on(const MeasuredCurve& curve) {
+    std::vector<std::vector<double>> out;
+    for (std::size_t k = 0; k < curve.specimens.size(); ++k) {
+        const Branch loading = branch_of(curve.specimens[k], 0, static_cast<int>(k));
+        const Branch unloading = branch_of(curve.specimens[k], 1, static_cast<int>(k));
+        std::vector<double> v;
+        for (std::size_t i = 0; i < curve.x.size(); ++i) {
+            const bool un = !curve.branch.empty() && curve.branch[i] == 1 && !unloading.x.empty();
+            const Branch& b = un ? unloading : loading;
+            if (b.x.empty()) throw SpecimenError(static_cast<int>(k), "no loading points to interpolate");
+            v.push_back(interpolate(b, curve.x[i]));
+        }
+        out.push_back(std::move(v));
+    }
     return out;
 }
 

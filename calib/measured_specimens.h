@@ -29,15 +29,29 @@ public:
     std::string rule;
 };
 
+/// Half width, in grid points, of the window over which the specimens' variance is pooled for y_sd
+/// (mean_of_specimens): with n specimens a pointwise sample sd is off by about 1/sqrt(2 (n - 1)) of itself
+/// (32 % for n = 6), and chi2 weights 1/sd^2 would carry that noise. Default 2 (five points).
+inline constexpr int kDefaultSdWindow = 2;
+
 /// The mean curve of `specimens` (>= 2 curves of one test, x in one unit) on the common grid:
-/// y = pointwise mean, y_sd = pointwise sample sd (n - 1), n_specimens = their count,
-/// sd_correlation_length = the estimated length (0 when no two points have spread; a lower bound,
-/// the longest distance, when the correlation never falls to 1/e); metadata["specimens"] records
-/// count, grid_step, the estimate (value, reached, pairs) and the source files. x_quantity,
+/// y = pointwise mean, y_sd = the square root of the pointwise sample variance (n - 1) averaged over the
+/// `sd_window` grid points either side within the branch (0: the pointwise sd; the window is cut at
+/// the branch's ends), n_specimens = their count,
+/// sd_correlation_length = the estimated length (from the pointwise sds; 0 when no two points have
+/// spread; a lower bound, the longest distance, when the correlation never falls to 1/e);
+/// metadata["specimens"] records count, grid_step, sd_window, the pointwise sd ("sd_pointwise"), the
+/// estimate (value, reached, pairs) and the source files. x_quantity,
 /// y_quantity, x_unit and test are the first specimen's. `grid_step` [x unit] >= 0.
 /// Throws SpecimenError for fewer than 2 specimens, mixed tests or units, a specimen without
 /// loading points or with too few, a non-monotonic branch, an unloading branch in some specimens
-/// only, ranges that do not overlap, a step not smaller than the overlap.
-MeasuredCurve mean_of_specimens(const std::vector<MeasuredCurve>& specimens, double grid_step = 0.0);
+/// only, ranges that do not overlap, a step not smaller than the overlap, a negative window.
+MeasuredCurve mean_of_specimens(const std::vector<MeasuredCurve>& specimens, double grid_step = 0.0,
+                                int sd_window = kDefaultSdWindow);
+
+/// The values of `curve.specimens` at the curve's own points ([specimen][point]; the loading points
+/// from the loading branches, the unloading ones from the unloading branches), interpolated as
+/// mean_of_specimens does and held at a branch's end outside it. Empty without specimens.
+std::vector<std::vector<double>> specimens_on(const MeasuredCurve& curve);
 
 }  // namespace stalk

@@ -5,6 +5,9 @@
 #pragma once
 
 #include <cmath>
+#include <cstddef>
+#include <functional>
+#include <optional>
 #include <vector>
 
 namespace stalk {
@@ -27,5 +30,11 @@ struct CorrelationLength {
 CorrelationLength correlation_length(const std::vector<double>& grid, const std::vector<int>& branch,
                                      const std::vector<std::vector<double>>& curves, const std::vector<double>& mean,
                                      const std::vector<double>& sd);
+
+/// The same walk over any pairwise correlation: `corr(i, j)` (i < j, same branch) gives the correlation of
+/// points i and j, or nothing when the pair has none (a point without spread). Used for the part of a
+/// measured scatter the model's own scatter leaves (calib/diagnose.h noise_covariance).
+CorrelationLength correlation_length_of(const std::vector<double>& grid, const std::vector<int>& branch,
+                                        const std::function<std::optional<double>(std::size_t, std::size_t)>& corr);
 
 }  // namespace stalk

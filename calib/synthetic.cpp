@@ -152,11 +152,14 @@ void write_measured_set(const std::filesystem::path& dir, const MeasuredSet& m, 
                 files.push_back(rel);
             }
             entry = {{"specimens", files}, {"columns", {xq, "force"}}, {"reconstruction", true}};
-            const auto& meta = mc.metadata;
-            if (meta.contains("specimens") && meta["specimens"].contains("grid_step"))
-                entry["grid_step"] = {{"value", meta["specimens"]["grid_step"]}, {"unit", mc.x_unit}};
-            if (meta.contains("specimens") && meta["specimens"]["sd_correlation_length_estimate"]["value"].is_number())
-                estimate = meta["specimens"]["sd_correlation_length_estimate"]["value"].get<double>();
+            // (mean_of_specimens records both; a curve assembled otherwise may lack them)
+            const nlohmann::json& meta = mc.metadata;
+            const nlohmann::json* spec = meta.is_object() && meta.contains("specimens") ? &meta.at("specimens") : nullptr;
+            if (spec && spec->contains("grid_step"))
+                entry["grid_step"] = {{"value", spec->at("grid_step")}, {"unit", mc.x_unit}};
+            if (spec && spec->contains("sd_window")) entry["sd_window"] = spec->at("sd_window");
+            const nlohmann::json::json_pointer est("/sd_correlation_length_estimate/value");
+            if (spec && spec->contains(est) && spec->at(est).is_number()) estimate = spec->at(est).get<double>();
         }
         // a stated correlation of the scatter, in the abscissa's SI unit (m or 1), unless the files give it
         if (mc.sd_correlation_length > 0 && mc.sd_correlation_length != estimate)

@@ -7,6 +7,8 @@
 #
 #   examples/diagnose_study.sh [OUT] [STALK]        (defaults: diagnose-study, build/apps/stalk)
 #   CASES="compliance softening null_21" examples/diagnose_study.sh ...   (a subset)
+#   SPECIMEN_CURVES=1 examples/diagnose_study.sh ...   (the data as one file per specimen: the loader takes
+#                                                      their mean, sd and correlation length)
 #
 # Cost: about 2-4 minutes per case on 2 cores with the small specimen of examples/diagnose_study.json.
 set -euo pipefail
@@ -32,7 +34,7 @@ run_case() {  # name, effect args...
   rm -rf "$dir"; mkdir -p "$dir"
   "$stalk" make-synthetic --config "$cfg" --cov 0.2 --out "$dir/data" --truth "$dir/truth.json" \
       --specimens 6 --first-seed 201 --noise 0.01 --noise-seed "${NOISE_SEED:-11}" \
-      --bending-travel 0.003 --compression-deflection 0.3 "$@" -q
+      --bending-travel 0.003 --compression-deflection 0.3 ${SPECIMEN_CURVES:+--specimen-curves} "$@" -q
   local t0=$SECONDS
   "$stalk" diagnose --config "$cfg" --measurements "$dir/data" --cov 0.2 --out "$dir/diagnosis" > "$dir/diagnose.log" 2>&1
   local dt=$((SECONDS - t0))

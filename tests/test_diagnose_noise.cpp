@@ -99,3 +99,66 @@ TEST_CASE("a stated correlation length makes the measured scatter an AR(1) proce
     independent.sd_correlation_length.resize(3);
     CHECK_THROWS_AS(noise_covariance(independent, Eigen::MatrixXd::Zero(n, n), 3, 1e-3), std::invalid_argument);
 }
+
+TEST_CASE("specimen values give the correlation of the excess over the model's scatter", "[diagnose]") {
+    // 400 specimens on 120 rows 0.1 mm apart: each = a smooth part (an OU field, l = 2 mm, sd 5: what the
+    // model's seeds reproduce) + an excess (an OU field of length l_e, sd 3). Given the smooth part's exact
+    // covariance as the model's, the excess's length comes back; given none, a mixture's length, longer.
+    // The excess is a difference of two covariances, so its length is less sure than a whole scatter's:
+    // over 40 draws of this set-up (session 21) l / l_e = 0.974 +- 0.156; the tolerance 45 % is about three
+    // sd (this draw: 0.585 mm). A white excess falls below 1/e within the first step.
+    const std::size_t m = 120, ns = 400;
+    const double h = 1e-4, l_model = 2e-3, s_model = 5, s_ex = 3;
+    gsl_rng* rng = gsl_rng_alloc(gsl_rng_mt19937);
+    auto ou = [&](double ell, double sd) {
+        const double rho = ell > 0 ? std::exp(-h / ell) : 0.0;
+        std::vector<double> v(m);
+        double e = gsl_ran_gaussian(rng, 1.0);
+        for (std::size_t j = 0; j < m; ++j) {
+            if (j > 0) e = rho * e + std::sqrt(1 - rho * rho) * gsl_ran_gaussian(rng, 1.0);
+            v[j] = sd * e;
+        }
+        return v;
+    };
+    Eigen::MatrixXd C(m, m);
+    for (std::size_t i = 0; i < m; ++i)
+        for (std::size_t j = 0; j < m; ++j) C(i, j) = s_model * s_model * std::exp(-h * std::abs(double(i) - double(j)) / l_model);
+    for (const double l_ex : {0.5e-3, 0.0}) {
+        gsl_rng_set(rng, 77);
+        OutputRows rows;
+        std::vector<std::vector<double>> spec(ns);
+        for (auto& sp : spec) {
+            const std::vector<double> a = ou(l_model, s_model), b = ou(l_ex, s_ex);
+            for (std::size_t j = 0; j < m; ++j) sp.push_back(100 + a[j] + b[j]);
+        }
+        for (std::size_t j = 0; j < m; ++j) {
+            rows.test.push_back("bending");
+            rows.x.push_back(h * double(j));
+            rows.branch.push_back(0);
+            rows.measured.push_back(100);
+            rows.measured_sd.push_back(std::sqrt(s_model * s_model + s_ex * s_ex));
+            rows.n_measured.push_back(double(ns));
+            rows.sd_correlation_length.push_back(0.0);
+            std::vector<double> v;
+            for (const auto& sp : spec) v.push_back(sp[j]);
+            rows.specimen_values.push_back(v);
+        }
+        std::map<std::string, CorrelationLength> est;
+        const Eigen::MatrixXd S = noise_covariance(rows, C, 3, 0.0, &est);
+        REQUIRE(est.count("bending") == 1);
+        INFO("excess length " << l_ex << ": estimated " << est["bending"].length);
+        if (l_ex > 0) {
+            CHECK(est["bending"].length == Approx(l_ex).epsilon(0.45));
+            // Sigma's excess part carries it: S = C (1/3 + 1/400) + excess sd^2 / 400 exp(-dx / l)
+            const double ell = est["bending"].length, ex = (s_ex * s_ex) / double(ns);
+            CHECK(S(0, 5) == Approx(C(0, 5) * (1.0 / 3 + 1.0 / ns) + ex * std::exp(-5 * h / ell)).epsilon(1e-9));
+        } else {
+            CHECK(est["bending"].length < h);  // a white excess
+        }
+        // without the model's covariance the whole scatter is the excess: a mixture, longer than the excess alone
+        std::map<std::string, CorrelationLength> all;
+        (void)noise_covariance(rows, Eigen::MatrixXd::Zero(m, m), 3, 0.0, &all);
+        CHECK(all["bending"].length > 2 * std::max(l_ex, h));
+    }
+    gsl_rng_free(rng);
+}

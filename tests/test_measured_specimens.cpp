@@ -98,7 +98,7 @@ TEST_CASE("the mean of specimen curves: common grid, mean, sample sd, count", "[
     // mean is mean(a) x and the sd sd(a) x on the overlap [0.5, 4] mm, to round-off
     const std::vector<MeasuredCurve> specs{line(1e5, 0.0, 4e-3, 1e-4), line(1.2e5, 5e-4, 5e-3, 3e-4), line(0.7e5, 2e-4, 4.3e-3, 7e-5)};
     const double a_mean = (1e5 + 1.2e5 + 0.7e5) / 3, a_sd = sample_sd({1e5, 1.2e5, 0.7e5});
-    const MeasuredCurve m = mean_of_specimens(specs, 0.25e-3);
+    const MeasuredCurve m = mean_of_specimens(specs, 0.25e-3, 0);  // pointwise sd
     // the overlap: the largest first abscissa (0.5 mm) to the smallest last one (the first line's 4 mm)
     REQUIRE(m.x.size() == 15);  // 0.5, 0.75, ..., 4.0 mm
     CHECK(m.x.front() == Approx(5e-4).epsilon(1e-12));
@@ -115,6 +115,18 @@ TEST_CASE("the mean of specimen curves: common grid, mean, sample sd, count", "[
     CHECK(m.sd_correlation_length == Approx(3.5e-3).epsilon(1e-9));
     CHECK_FALSE(m.metadata["specimens"]["sd_correlation_length_estimate"]["reached"].get<bool>());
     CHECK(m.metadata["specimens"]["count"] == 3);
+    // pooled over 2 points either side: y_sd^2 = a_sd^2 times the mean of x^2 over the window, cut at the ends
+    const MeasuredCurve p = mean_of_specimens(specs, 0.25e-3);
+    REQUIRE(p.x.size() == m.x.size());
+    for (std::size_t i = 0; i < p.x.size(); ++i) {
+        double s2 = 0;
+        int used = 0;
+        for (std::size_t j = i >= 2 ? i - 2 : 0; j <= std::min(p.x.size() - 1, i + 2); ++j) s2 += m.x[j] * m.x[j], ++used;
+        CHECK(p.y_sd[i] == Approx(a_sd * std::sqrt(s2 / used)).epsilon(1e-10));
+        CHECK(p.metadata["specimens"]["sd_pointwise"][i].get<double>() == Approx(m.y_sd[i]).epsilon(1e-12));
+        CHECK(p.y[i] == m.y[i]);
+    }
+    CHECK(p.sd_correlation_length == m.sd_correlation_length);  // from the pointwise sds either way
     // the default step is the overlap / 200
     const MeasuredCurve d = mean_of_specimens(specs);
     CHECK(d.x.size() == 201);
@@ -133,7 +145,7 @@ TEST_CASE("the mean of specimen curves with loading and unloading branches", "[m
         return curve("compression", x, y, br);
     };
     const std::vector<MeasuredCurve> specs{spec(1000, 0.5, 0.01, 0.40), spec(1500, 0.52, 0.013, 0.442)};
-    const MeasuredCurve m = mean_of_specimens(specs, 0.01);
+    const MeasuredCurve m = mean_of_specimens(specs, 0.01, 0);
     // loading over [0, 0.5] (51 points), unloading from the smaller turning point 0.5 down towards the
     // larger last point 0.442 in steps of 0.01 (0.5 ... 0.45: 6 points)
     REQUIRE(m.x.size() == 57);
@@ -151,6 +163,30 @@ TEST_CASE("the mean of specimen curves with loading and unloading branches", "[m
         CHECK(m.y_sd[i] == Approx(std::abs(y1 - y2) / std::sqrt(2.0)).margin(1e-9));
     }
     validate_curve(m);
+    // the pooling window stays within a branch: the first unloading point pools only unloading points
+    const MeasuredCurve p = mean_of_specimens(specs, 0.01, 1);
+    const auto& pw = p.metadata["specimens"]["sd_pointwise"];
+    const double v51 = pw[51].get<double>(), v52 = pw[52].get<double>(), v50 = pw[50].get<double>(), v49 = pw[49].get<double>();
+    CHECK(p.y_sd[51] == Approx(std::sqrt((v51 * v51 + v52 * v52) / 2)).epsilon(1e-12));
+    CHECK(p.y_sd[50] == Approx(std::sqrt((v49 * v49 + v50 * v50) / 2)).epsilon(1e-12));
+}
+
+TEST_CASE("pooling the specimens' variance along the curve steadies the sd", "[measurement][specimens]") {
+    // six specimens of white scatter, sd 7 at every point: the pointwise sample sd of 6 values scatters by
+    // sqrt(1 - c4(6)^2) = 0.308 of itself; the variance pooled over 5 points is a chi2 of 25 degrees of
+    // freedom over 25, whose root scatters by about 1/sqrt(50) = 0.141. Measured over 301 points, each
+    // figure is known to about 10 % (the pooled values overlap over 5 points): bands of +-20 %.
+    const auto rng = make_rng(8);
+    const MeasuredCurve m = mean_of_specimens(ou_specimens(rng.get(), 6, 301, 1e-4, 1e-9), 1e-4);
+    auto rel_scatter = [](const std::vector<double>& v) {
+        const double mean = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+        return sample_sd(v) / mean;
+    };
+    const std::vector<double> pointwise = m.metadata["specimens"]["sd_pointwise"].get<std::vector<double>>();
+    CHECK(m.metadata["specimens"]["sd_window"] == 2);
+    CHECK(rel_scatter(pointwise) == Approx(0.308).epsilon(0.2));
+    CHECK(rel_scatter(m.y_sd) == Approx(0.141).epsilon(0.2));
+    CHECK_THROWS_AS(mean_of_specimens(ou_specimens(rng.get(), 3, 10, 1e-4, 1e-9), 0, -1), SpecimenError);
 }
 
 TEST_CASE("the specimens' correlation length recovers an Ornstein-Uhlenbeck scatter", "[measurement][specimens]") {
@@ -218,7 +254,7 @@ TEST_CASE("set.json curve entries given as specimen files", "[measurement][speci
         write_text(d / "spec" / ("b" + std::to_string(k + 1) + ".csv"), text);
     }
     write_text(d / "set.json", std::string(kSetHead) + R"({"bending": {"specimens": ["spec/b1.csv", "spec/b2.csv", "spec/b3.csv"],
-        "grid_step": {"value": 0.2, "unit": "mm"}, "columns": ["displacement", "force"]}}})");
+        "grid_step": {"value": 0.2, "unit": "mm"}, "sd_window": 0, "columns": ["displacement", "force"]}}})");
     const MeasuredSet s = load_measured_set(d);
     REQUIRE(s.bending);
     const MeasuredCurve& c = *s.bending;
@@ -232,11 +268,23 @@ TEST_CASE("set.json curve entries given as specimen files", "[measurement][speci
     // the residual loop's rows count the curve's own 3 specimens, not the set's 10
     const OutputRows rows = output_rows(s);
     for (std::size_t i : rows.rows_of("bending")) REQUIRE(rows.n_measured[i] == 3.0);
-    CHECK(rows.sd_correlation_length[rows.rows_of("bending").back()] == Approx(c.sd_correlation_length));
+    // and the specimens' own values at each row, from which the noise model estimates the excess's
+    // correlation (no stated length: the rows' own length is 0, the loader's estimate is not used)
+    REQUIRE(rows.specimen_values.size() == rows.size());
+    for (std::size_t i : rows.rows_of("bending")) {
+        REQUIRE(rows.sd_correlation_length[i] == 0.0);
+        REQUIRE(rows.specimen_values[i].size() == 3);
+        for (int k = 0; k < 3; ++k) CHECK(rows.specimen_values[i][static_cast<std::size_t>(k)] == Approx(a[k] * 1e3 * rows.x[i]).margin(1e-6));
+    }
     // a stated length replaces the estimate
     write_text(d / "set.json", std::string(kSetHead) + R"({"bending": {"specimens": ["spec/b1.csv", "spec/b2.csv", "spec/b3.csv"],
         "sd_correlation_length": {"value": 2, "unit": "mm"}}}})");
     CHECK(load_measured_set(d).bending->sd_correlation_length == Approx(2e-3).epsilon(1e-12));
+    const OutputRows stated = output_rows(load_measured_set(d));
+    for (std::size_t i : stated.rows_of("bending")) {
+        REQUIRE(stated.sd_correlation_length[i] == Approx(2e-3).epsilon(1e-12));
+        REQUIRE(stated.specimen_values[i].empty());
+    }
 
     auto require_error = [&](const std::string& tests, const std::string& field, const std::string& word) {
         write_text(d / "set.json", std::string(kSetHead) + tests + "}");
@@ -258,6 +306,11 @@ TEST_CASE("set.json curve entries given as specimen files", "[measurement][speci
                   "not both");
     require_error(R"({"bending": {"file": "spec/b1.csv", "grid_step": {"value": 1, "unit": "mm"}}})", "/tests/bending/grid_step",
                   "only for a curve given as");
+    require_error(R"({"bending": {"file": "spec/b1.csv", "sd_window": 1}})", "/tests/bending/sd_window", "only for a curve given as");
+    require_error(R"({"bending": {"specimens": ["spec/b1.csv", "spec/b2.csv"], "sd_window": -1}})", "/tests/bending/sd_window",
+                  "must be an integer >= 0");
+    require_error(R"({"bending": {"specimens": ["spec/b1.csv", "spec/b2.csv"], "sd_window": 1.5}})", "/tests/bending/sd_window",
+                  "must be an integer >= 0");
     require_error(R"({"bending": {"specimens": ["spec/b1.csv", "spec/b2.csv"], "grid_step": {"value": 0, "unit": "mm"}}})",
                   "/tests/bending/grid_step/value", "must be > 0");
     require_error(R"({"bending": {"specimens": ["spec/b1.csv", "spec/b2.csv"], "grid_step": {"value": 1, "unit": "%"}}})",
