@@ -89,6 +89,7 @@ int cmd_measurements(const MeasurementsArgs& a) {
     if (s.cutting_work)
         out["tests"]["cutting"] = {{"quantity", s.cutting_work->quantity}, {"mean_J", s.cutting_work->mean},
                                    {"sd_J", s.cutting_work->sd}, {"n_specimens", s.cutting_work->n_specimens}};
+    if (a.quiet) return 0;
     if (a.json) {
         std::cout << out.dump(2) << '\n';
         return 0;

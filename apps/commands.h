@@ -75,6 +75,7 @@ struct SyntheticArgs {
 struct MeasurementsArgs {
     std::string in;     ///< measured set folder (holds set.json)
     bool json = false;  ///< the summary as JSON instead of text
+    bool quiet = false; ///< no output but errors (only the check)
 };
 
 int cmd_calibrate(const CalibrateArgs& a);

@@ -9,7 +9,7 @@
 //   stalk study --out DIR [--cov X] [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
 //   stalk convergence [--out DIR] [--config FILE] [--threads N] [--cov X] [--seeds 1 2 3] [--test T ...]
 //   stalk report --in DIR [--quiet]
-//   stalk measurements --in DIR [--json]
+//   stalk measurements --in DIR [--json] [--quiet]
 //   stalk diagnose --out DIR (--from CALIBRATION_DIR | --cov X) [--config FILE] [--measurements DIR] [--threads N] [--quiet]
 //   stalk make-synthetic --out DIR [--truth FILE] [--effect NAME=VALUE ...] [--specimens N] [--first-seed S]
 //                        [--noise F] [--noise-seed S] [--cov X] [--bending-travel M] [--compression-deflection F] [--config FILE]
@@ -340,6 +340,7 @@ int main(int argc, char** argv) {
     CLI::App* meas = cli.add_subcommand("measurements", "check a measured set and say what it holds (rows, specimens, scatter, its correlation)");
     meas->add_option("--in", meas_a.in, "measured set folder (holds set.json)")->required()->check(CLI::ExistingDirectory);
     meas->add_flag("--json", meas_a.json, "print the summary as JSON");
+    meas->add_flag("--quiet,-q", meas_a.quiet, "no output but errors: only check the set (exit 0 or 2)");
 
     try {
         cli.parse(argc, argv);

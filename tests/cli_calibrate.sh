@@ -249,6 +249,8 @@ test -s "$out/syn_spec/specimens/bending_03.csv" && test -s "$out/syn_spec/speci
 "$stalk" measurements --in "$out/syn_spec" > "$out/meas.txt" || fail "measurements on a specimen set: rc $?"
 grep -q "from 3 specimen files" "$out/meas.txt" || fail "measurements: $(cat "$out/meas.txt")"
 "$stalk" measurements --in "$out/syn_spec" --json > "$out/meas.json"
+quiet_out="$("$stalk" measurements --in "$out/syn_spec" -q)" || fail "measurements -q: rc $?"
+[ -z "$quiet_out" ] || fail "measurements -q printed: $quiet_out"
 /usr/bin/python3 - "$out/meas.json" <<'PY' || fail "measurements --json on a specimen set"
 import json, sys
 j = json.load(open(sys.argv[1]))
