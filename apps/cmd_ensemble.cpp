@@ -15,6 +15,7 @@
 #include "uq/h5_store.h"
 #include "uq/mpi_env.h"
 #include "uq/scatter_test.h"
+#include "calib/measured_specimens.h"
 
 #include <omp.h>
 
@@ -164,21 +165,18 @@ int cmd_ensemble(const EnsembleArgs& a) {
         if (!std::isfinite(l.length)) continue;
         // the measured scatter's length beside it, in the same unit (compression: fraction of D)
         const std::optional<MeasuredCurve>& mc = test == "bending" ? meas.bending : meas.compression;
+        const std::string unit = test == "compression" ? "1" : "m";
         std::string measured;
         if (mc && mc->sd_correlation_length > 0) {
             const double ml = test == "compression" && mc->x_unit == "m" ? mc->sd_correlation_length / meas.specimen.diameter_m
                                                                          : mc->sd_correlation_length;
-            const bool stated = !mc->metadata.contains("specimens") ||
-                                (mc->metadata.contains("set_entry") && mc->metadata["set_entry"].contains("sd_correlation_length"));
-            char b[160];
-            std::snprintf(b, sizeof b, "; the measured scatter's: %.3g %s (%s)", test == "compression" ? 100 * ml : 1e3 * ml,
-                          test == "compression" ? "% of D" : "mm",
-                          stated ? "stated in set.json" : ("estimated from " + std::to_string(mc->specimens.size()) + " specimen files").c_str());
-            measured = b;
+            measured = "; the measured scatter's: " + length_text(ml, unit) + " (" +
+                       (mc->specimens.empty() || states_correlation_length(*mc)
+                            ? std::string("stated in set.json")
+                            : "estimated from " + std::to_string(mc->specimens.size()) + " specimen files") + ")";
         }
-        std::printf("  %s: the seed scatter is correlated along the curve over %s%.3g %s (1/e of the correlation)%s\n",
-                    test.c_str(), l.reached ? "" : "more than ", test == "compression" ? 100 * l.length : 1e3 * l.length,
-                    test == "compression" ? "% of D" : "mm", measured.c_str());
+        std::printf("  %s: the seed scatter is correlated along the curve over %s%s (1/e of the correlation)%s\n", test.c_str(),
+                    l.reached ? "" : "more than ", length_text(l.length, unit).c_str(), measured.c_str());
     }
     for (const SeedConvergence& c : sc.convergence)
         std::printf("  %s: seeds needed for a mean-CI half width of %.0f %%: %d (observed), %d (1/sqrt(n) law)\n",

@@ -4,6 +4,7 @@
 #include "apps/commands.h"
 #include "calib/diagnose.h"
 #include "calib/measured_data.h"
+#include "calib/measured_specimens.h"
 
 #include <algorithm>
 #include <cmath>
@@ -56,7 +57,7 @@ json describe(const MeasuredCurve& c, int n_set) {
     if (!c.y_sd.empty() && sd_hi > 0) j["sd_relative"] = {{"min", sd_lo}, {"max", sd_hi}};
     if (c.metadata.contains("specimens")) {
         const json& s = c.metadata["specimens"];
-        const bool stated = c.metadata.contains("set_entry") && c.metadata["set_entry"].contains("sd_correlation_length");
+        const bool stated = states_correlation_length(c);
         j["specimens"] = {{"files", s["files"]}, {"grid_step", s["grid_step"]},
                           {"sd_correlation_length_estimate", s["sd_correlation_length_estimate"]},
                           {"length_used", stated ? "stated in set.json"
@@ -68,14 +69,14 @@ json describe(const MeasuredCurve& c, int n_set) {
     return j;
 }
 
+}  // namespace
+
 std::string length_text(double l, const std::string& unit) {
     char b[64];
     if (unit == "m") std::snprintf(b, sizeof b, "%.3g mm", l * 1e3);
     else std::snprintf(b, sizeof b, "%.3g %% of D", l * 100);
     return b;
 }
-
-}  // namespace
 
 int cmd_measurements(const MeasurementsArgs& a) {
     const MeasuredSet s = load_measured_set(a.in);

@@ -80,6 +80,8 @@ struct MeasurementsArgs {
 
 int cmd_calibrate(const CalibrateArgs& a);
 int cmd_measurements(const MeasurementsArgs& a);
+/// A correlation length for people (cmd_measurements.cpp): "1.57 mm" for unit "m", "5.92 % of D" for "1".
+std::string length_text(double length, const std::string& unit);
 int cmd_diagnose(const DiagnoseArgs& a);
 int cmd_make_synthetic(const SyntheticArgs& a);
 int cmd_ensemble(const EnsembleArgs& a);

@@ -35,9 +35,7 @@ OutputRows output_rows(const MeasuredSet& meas) {
         // a curve of specimen files without a stated length: its rows carry the specimens' values, from which
         // noise_covariance estimates the correlation of the scatter the model's own leaves (the length the
         // loader estimated is that of the whole scatter, most of which the model's seed covariance may hold)
-        const bool stated = mc.metadata.is_object() && mc.metadata.contains("set_entry") &&
-                            mc.metadata["set_entry"].contains("sd_correlation_length");
-        const bool by_specimen = mc.specimens.size() >= 2 && !stated;
+        const bool by_specimen = mc.specimens.size() >= 2 && !states_correlation_length(mc);
         std::vector<std::vector<double>> at;  // [specimen][point]
         if (by_specimen) at = specimens_on(mc);
         const double own = by_specimen ? 0.0 : mc.sd_correlation_length;

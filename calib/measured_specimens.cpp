@@ -46,7 +46,7 @@ double interpolate(const Branch& b, double x) {
     const auto it = std::lower_bound(b.x.begin(), b.x.end(), x);
     if (it == b.x.end()) return b.y.back();  // x equals the last point up to rounding
     const std::size_t j = static_cast<std::size_t>(it - b.x.begin());
-    if (j == 0 || *it == x) return b.y[j];
+    if (*it == x) return b.y[j];  // (j >= 1: x lies above the first point)
     const double t = (x - b.x[j - 1]) / (b.x[j] - b.x[j - 1]);
     return b.y[j - 1] + t * (b.y[j] - b.y[j - 1]);
 }
@@ -138,12 +138,16 @@ MeasuredCurve mean_of_specimens(const std::vector<MeasuredCurve>& specimens, dou
                                  {"grid_step", step_used},
                                  {"sd_window", sd_window},
                                  {"sd_pointwise", sd},
-                                 {"x_unit", out.x_unit},
                                  {"sd_correlation_length_estimate",
                                   {{"value", std::isfinite(l.length) ? nlohmann::json(l.length) : nlohmann::json(nullptr)},
                                    {"reached", l.reached},
                                    {"pairs", l.pairs}}}};
     return out;
+}
+
+bool states_correlation_length(const MeasuredCurve& curve) {
+    const nlohmann::json& m = curve.metadata;
+    return m.is_object() && m.contains("set_entry") && m["set_entry"].is_object() && m["set_entry"].contains("sd_correlation_length");
 }
 
 std::vector<std::vector<double>> specimens_on(const MeasuredCurve& curve) {

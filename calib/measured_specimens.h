@@ -49,6 +49,11 @@ inline constexpr int kDefaultSdWindow = 2;
 MeasuredCurve mean_of_specimens(const std::vector<MeasuredCurve>& specimens, double grid_step = 0.0,
                                 int sd_window = kDefaultSdWindow);
 
+/// Whether set.json states the curve's sd_correlation_length (its entry has the key): a stated length is
+/// used as it is; otherwise a curve of specimen files carries the loader's estimate, which diagnose
+/// replaces by the excess's own (calib/diagnose.h noise_covariance).
+bool states_correlation_length(const MeasuredCurve& curve);
+
 /// The values of `curve.specimens` at the curve's own points ([specimen][point]; the loading points
 /// from the loading branches, the unloading ones from the unloading branches), interpolated as
 /// mean_of_specimens does and held at a branch's end outside it. Empty without specimens.
