@@ -28,16 +28,18 @@ foreach(src ${TEST_SOURCES})
   set_tests_properties(${name} PROPERTIES ENVIRONMENT "${STALK_TEST_ENV}" TIMEOUT ${STALK_TEST_TIMEOUT})
 endforeach()
 
-# test_diagnose_lab holds eight end-to-end diagnoses (about 12 min on one core in all, more than every other
-# test together): two ctest entries of three and five cases (Catch test specs; a comma is OR) so that `ctest -j2` runs
+# test_diagnose_lab holds eleven end-to-end diagnoses (about 12.5 min on one core in all, more than every other
+# test together): two ctest entries of five and six cases (Catch test specs; a comma is OR) so that `ctest -j2` runs
 # them side by side instead of leaving one core idle behind it.
 # (session 17: 256 s and 563 s with the bond damping case in the second; 461 s and 244 s with it in the
 # first; the threads case then moved to the second. Session 18: 535 s and 295 s; the first half's cases
 # alone, one core: bond damping 192 s, seating + compliance 130 s, softening 81 s, null 39 s, so softening
-# moved to the second half)
-set(STALK_LAB_HALF_A "null data*,seating and compliance hidden*,hidden viscous bond damping*")
+# moved to the second half. Session 22 added pith (56 s) and gravity (26 s) to the first, tool friction (32 s)
+# to the second)
+set(STALK_LAB_HALF_A
+  "null data*,seating and compliance hidden*,hidden viscous bond damping*,a hidden pith core*,hidden gravity*")
 set(STALK_LAB_HALF_B
-  "hidden bond softening is found*,hidden machine compliance*,a hidden seating offset*,two hidden effects*,the diagnosis is the same with 1 and 2 threads")
+  "hidden bond softening is found*,hidden machine compliance*,a hidden seating offset*,two hidden effects*,hidden tool friction*,the diagnosis is the same with 1 and 2 threads")
 add_test(NAME test_diagnose_lab_a COMMAND test_diagnose_lab "${STALK_LAB_HALF_A}")
 add_test(NAME test_diagnose_lab_b COMMAND test_diagnose_lab "${STALK_LAB_HALF_B}")
 # the two patterns together list every case exactly once (a renamed case cannot drop out unseen)

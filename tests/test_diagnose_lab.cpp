@@ -6,8 +6,11 @@
 // two library effects switched on; the MeasuredSet carries nothing that names them. The diagnosis
 // starts from strengths 10-15 % off the truth; its first step refits them on chi2 (the calibration
 // here: Levenberg-Marquardt instead of the NLopt loop, to stay within the CI budget). All seven
-// library effects are candidates.
+// default library effects are candidates, and each has a case: five are found (compliance, seating,
+// softening, bond damping, pith), two cannot be resolved by these tests at their physical sizes (tool
+// friction, gravity), and for those the loop must claim nothing and say why.
 #include "calib/diagnose.h"
+#include "calib/effects.h"
 #include "calib/synthetic.h"
 #include "calib_fixtures.h"
 
@@ -15,6 +18,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 
 using namespace stalk;
@@ -159,6 +163,57 @@ TEST_CASE("hidden viscous bond damping is found, sized and halves the cutting wo
                           << worst_curve_error(d.initial) << " -> " << worst_curve_error(d.final));
     CHECK(cutting_error(d.final) <= 0.5 * cutting_error(d.initial));
     CHECK(worst_curve_error(d.final) <= 1.2 * worst_curve_error(d.initial));
+}
+
+TEST_CASE("a hidden pith core is found, sized and halves the error", "[diagnose][lab]") {
+    // A soft core at 0.06 of the rind's modulus (the literature's 1/17): it raises the compression plateau
+    // above all, which no set of rind strengths can absorb (unabsorbed 1.0). Measured (session 22): ranked
+    // first (t 48.8), 0.0572 +- 0.0018, worst curve error 0.197 -> 0.065, compression 0.197 -> 0.026.
+    const double truth = 0.06;
+    const auto [d, log] = run(data_with({{"pith", truth}}, 17), 4, 1);
+    INFO(log);
+    check_found_first(d, "pith", truth);
+    CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
+}
+
+namespace {
+
+/// An effect these three tests cannot resolve at its physical size: the loop must claim nothing (nor
+/// blame another effect for it) and must say, for the hidden effect, why it cannot vouch for its absence:
+/// its screening run does not resolve the sensitivity above the seed noise, or its detection limit lies
+/// beyond its physical bounds. (The issue's "ranked first, error halved" has nothing to act on here: the
+/// errors before are at the noise errors, printed with the log.)
+void check_unresolvable(const LabRun& r, const std::string& effect) {
+    const Diagnosis& d = r.d;
+    std::string errors;
+    for (const TestError& e : d.initial.errors)
+        errors += e.test + " " + std::to_string(e.error) + " (noise " + std::to_string(e.noise_error) + ") ";
+    INFO(r.log << "errors before: " << errors);
+    CHECK(d.found.empty());
+    CHECK(d.conclusion == "no effect found");
+    REQUIRE(!d.rounds.empty());
+    const auto& cands = d.rounds[0].candidates;
+    const auto it = std::find_if(cands.begin(), cands.end(), [&](const CandidateScore& c) { return c.effect == effect; });
+    REQUIRE(it != cands.end());
+    const double bound = effect_info(effect).upper;
+    CHECK((!it->resolved() || !(std::abs(it->detection_limit) <= bound)));
+}
+
+}  // namespace
+
+TEST_CASE("hidden tool friction at its upper bound is not resolved: nothing is claimed, the report says so", "[diagnose][lab]") {
+    // Steel friction raised by 0.7 (pair coefficient 0.25 -> 0.60) at supports, plates and knife. Measured
+    // (session 22): nothing significant, friction's screening resolution 1.0 (flagged below 4); errors
+    // before bending 0.074 (noise 0.116), compression 0.043 (0.105), cutting z 1.16 (0.85). With the
+    // screening step 0.5 instead of 0.1 the resolution stayed 1.1, with 8 cutting specimens per seed 1.9.
+    check_unresolvable(run(data_with({{"tool_friction", 0.7}}, 18), 4, 1), "tool_friction");
+}
+
+TEST_CASE("hidden gravity (1 g) is not resolved: nothing is claimed, the report says so", "[diagnose][lab]") {
+    // The specimen's weight (0.1 N on the supports, against peak forces of tens of N). Measured (session
+    // 22): nothing significant, gravity's detection limit 1.87 g (beyond its bound of 1 g) and resolution 1.0;
+    // errors before within their noise errors (bending 0.108 against 0.115).
+    check_unresolvable(run(data_with({{"gravity", 1.0}}, 19), 4, 1), "gravity");
 }
 
 TEST_CASE("two hidden effects (compliance and pith core): compliance is found, the pith is chosen next", "[diagnose][lab]") {
