@@ -192,6 +192,15 @@ MaterialSpec material_at(const LabSetup& lab, const std::vector<double>& params,
     return material_at(lab, params, cov, s);
 }
 
+std::array<int, 3> tests_longest_first(const LabSetup& lab) {
+    auto travel_time = [](double travel, double speed, bool unload) { return travel / speed * (unload ? 2 : 1); };
+    const double t_bend = travel_time(lab.bending.end_displacement, lab.bending.speed, lab.bending.unload);
+    const double t_comp = travel_time(lab.compression.end_deflection * lab.specimen.diameter, lab.compression.speed,
+                                      lab.compression.unload);
+    if (t_bend >= t_comp) return {0, 1, 2};
+    return {1, 0, 2};
+}
+
 ModelRuns run_model(const LabSetup& lab, const MaterialSpec& mat, const std::vector<std::uint64_t>& seeds,
                     bool bending, bool compression, bool cutting) {
     ModelRuns out;
@@ -200,18 +209,10 @@ ModelRuns run_model(const LabSetup& lab, const MaterialSpec& mat, const std::vec
     out.compression.resize(compression ? ns : 0);
     out.cutting.resize(cutting ? ns : 0);
     // (test, seed index), longest tests first (LPT) so that short runs fill the tail of the dynamic
-    // schedule instead of a long bending run starting last: the curve tests ordered by their simulated
-    // loading time (same time step), the short cutting test last. Results are stored by index.
-    auto travel_time = [](double travel, double speed, bool unload) { return travel / speed * (unload ? 2 : 1); };
-    const double t_bend = travel_time(lab.bending.end_displacement, lab.bending.speed, lab.bending.unload);
-    const double t_comp = travel_time(lab.compression.end_deflection * lab.specimen.diameter, lab.compression.speed,
-                                      lab.compression.unload);
-    std::vector<int> order;
-    if (t_bend >= t_comp) order = {0, 1, 2};
-    else order = {1, 0, 2};
+    // schedule instead of a long bending run starting last. Results are stored by index.
     const bool on[3] = {bending, compression, cutting};
     std::vector<std::pair<int, int>> tasks;
-    for (int test : order)
+    for (int test : tests_longest_first(lab))
         if (on[test])
             for (int s = 0; s < ns; ++s) tasks.emplace_back(test, s);
     std::vector<std::string> failures(tasks.size());

@@ -18,6 +18,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <array>
 #include <atomic>
 #include <filesystem>
 #include <functional>
@@ -134,6 +135,10 @@ struct ModelRuns {
 };
 ModelRuns run_model(const LabSetup& lab, const MaterialSpec& mat, const std::vector<std::uint64_t>& seeds,
                     bool bending, bool compression, bool cutting);
+/// The three tests (0 bending, 1 compression, 2 cutting) longest first, for a longest-processing-time
+/// schedule of independent runs: the two curve tests ordered by their simulated loading time (travel /
+/// speed, doubled when they unload; the same time step), the short cutting test last.
+std::array<int, 3> tests_longest_first(const LabSetup& lab);
 
 /// Convert a test run to a Curve in the measurement's abscissa units.
 Curve to_curve(const TestRun& run);

@@ -85,6 +85,7 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
     const std::vector<std::size_t> rb = rows.rows_of("bending"), rc = rows.rows_of("compression"),
                                    rw = rows.rows_of("cutting");
     const std::size_t nrows = rows.size();
+    const std::array<int, 3> order = tests_longest_first(lab);
     m.run = [=](const std::vector<ModelPoint>& points, const std::vector<std::uint64_t>& seeds) {
         const std::size_t np = points.size(), ns = seeds.size();
         std::vector<LabSetup> labs(np);
@@ -103,14 +104,18 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
             int test;
             int sub = 0;  ///< cutting: which of the seed's cutting_seeds specimens
         };
+        // every run of the longest test first, then the next (LPT, as run_model): a batch of one point and
+        // three seeds otherwise ends on a bending run started after the short ones (with the default tests'
+        // one-core times, 3.9 / 1.5 / 0.4 s in stalk_bench, a greedy schedule on 2 cores takes 9.7 s in
+        // per-seed order and 8.8 s longest first). Each (point, seed)'s cutting specimens keep their order,
+        // so the sum below is the same.
+        const bool on[3] = {bend, comp, cut};
         std::vector<Task> tasks;
-        for (std::size_t p = 0; p < np; ++p)
-            for (std::size_t s = 0; s < ns; ++s) {
-                if (bend) tasks.push_back({p, s, 0});  // the longest first: better load balance
-                if (comp) tasks.push_back({p, s, 1});
-                if (cut)
-                    for (int k = 0; k < cutting_seeds; ++k) tasks.push_back({p, s, 2, k});
-            }
+        for (int test : order)
+            if (on[test])
+                for (std::size_t p = 0; p < np; ++p)
+                    for (std::size_t s = 0; s < ns; ++s)
+                        for (int k = 0; k < (test == 2 ? cutting_seeds : 1); ++k) tasks.push_back({p, s, test, k});
         std::vector<Eigen::MatrixXd> out(np, Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(nrows), static_cast<Eigen::Index>(ns)));
         std::vector<std::string> failures(tasks.size());
         std::vector<std::exception_ptr> errors(tasks.size());  // what is not a failed simulation (Cancelled)
