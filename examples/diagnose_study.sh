@@ -9,6 +9,9 @@
 #   CASES="compliance softening null_21" examples/diagnose_study.sh ...   (a subset)
 #   SPECIMEN_CURVES=1 examples/diagnose_study.sh ...   (the data as one file per specimen: the loader takes
 #                                                      their mean, sd and correlation length)
+#   FALLBACK_CANDIDATES=1 examples/diagnose_study.sh ...  (/diagnosis/fallback_candidates: after a refused
+#                                                      choice, refit the next significant candidate; with
+#                                                      SPECIMEN_CURVES=1 softening is found only so)
 #
 # Cost: about 2-4 minutes per case on 2 cores with the small specimen of examples/diagnose_study.json.
 set -euo pipefail
@@ -17,6 +20,15 @@ out="${1:-diagnose-study}"
 stalk="${2:-build/apps/stalk}"
 cfg="$here/diagnose_study.json"
 mkdir -p "$out"
+if [ -n "${FALLBACK_CANDIDATES:-}" ]; then  # the example's configuration with the fallback set, kept beside the results
+  /usr/bin/python3 - "$cfg" "$out/diagnose_study.json" "$FALLBACK_CANDIDATES" <<'PY'
+import json, sys
+c = json.load(open(sys.argv[1]))
+c.setdefault("diagnosis", {})["fallback_candidates"] = int(sys.argv[3])
+json.dump(c, open(sys.argv[2], "w"), indent=2)
+PY
+  cfg="$out/diagnose_study.json"
+fi
 declare -A size=(
   [compliance]=5e-6 [seating]=6e-4 [bond_damping]=1.0 [softening]=10 [pith]=0.06 [tool_friction]=0.7 [gravity]=1
   [transverse_stiffness]=-1.0 [transverse_strength]=-1.0
