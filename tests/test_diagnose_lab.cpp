@@ -108,6 +108,14 @@ double worst_curve_error(const FitState& s) {
     return e;
 }
 
+/// A one-effect case without more to it: found first and sized (check_found_first), and the worst curve
+/// error at least halved.
+void check_found_first_halved(const LabRun& r, const std::string& effect, double truth) {
+    INFO(r.log);
+    check_found_first(r.d, effect, truth);
+    CHECK(worst_curve_error(r.d.final) <= 0.5 * worst_curve_error(r.d.initial));
+}
+
 }  // namespace
 
 TEST_CASE("hidden machine compliance is found, sized and removes at least half the error", "[diagnose][lab]") {
@@ -135,11 +143,7 @@ TEST_CASE("hidden bond softening is found, sized and halves the error", "[diagno
     // softening 10: each bond softens over 10 x its peak strain instead of breaking at once; it lives
     // after the peak and in the cutting work, so its first-order signature at the old screening step
     // (0.5) was lost in the breakage noise (t 0.57 in the example study); at the step of 2 it is found
-    const double truth = 10.0;
-    const auto [d, log] = run(data_with({{"softening", truth}}, 15), 6, 1);
-    INFO(log);
-    check_found_first(d, "softening", truth);
-    CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
+    check_found_first_halved(run(data_with({{"softening", 10.0}}, 15), 6, 1), "softening", 10.0);
 }
 
 TEST_CASE("hidden viscous bond damping is found, sized and halves the cutting work's error", "[diagnose][lab]") {
@@ -169,11 +173,7 @@ TEST_CASE("a hidden pith core is found, sized and halves the error", "[diagnose]
     // A soft core at 0.06 of the rind's modulus (the literature's 1/17): it raises the compression plateau
     // above all, which no set of rind strengths can absorb (unabsorbed 1.0). Measured (session 22): ranked
     // first (t 48.8), 0.0572 +- 0.0018, worst curve error 0.197 -> 0.065, compression 0.197 -> 0.026.
-    const double truth = 0.06;
-    const auto [d, log] = run(data_with({{"pith", truth}}, 17), 4, 1);
-    INFO(log);
-    check_found_first(d, "pith", truth);
-    CHECK(worst_curve_error(d.final) <= 0.5 * worst_curve_error(d.initial));
+    check_found_first_halved(run(data_with({{"pith", 0.06}}, 17), 4, 1), "pith", 0.06);
 }
 
 namespace {
@@ -210,9 +210,9 @@ TEST_CASE("hidden tool friction at its upper bound is not resolved: nothing is c
 }
 
 TEST_CASE("hidden gravity (1 g) is not resolved: nothing is claimed, the report says so", "[diagnose][lab]") {
-    // The specimen's weight (0.1 N on the supports, against peak forces of tens of N). Measured (session
-    // 22): nothing significant, gravity's detection limit 1.87 g (beyond its bound of 1 g) and resolution 1.0;
-    // errors before within their noise errors (bending 0.108 against 0.115).
+    // The specimen's weight, about 0.1 N on the supports (test_machine_effects' 15-ring specimen). Measured
+    // (session 22): nothing significant, gravity's detection limit 1.87 g (beyond its bound of 1 g) and
+    // resolution 1.0; errors before within their noise errors (bending 0.108 against 0.115).
     check_unresolvable(run(data_with({{"gravity", 1.0}}, 19), 4, 1), "gravity");
 }
 
