@@ -10,12 +10,12 @@
 // members are split over the ranks; rank 0 writes.
 #include "apps/commands.h"
 #include "apps/config.h"
+#include "calib/measured_specimens.h"
 #include "core/atomic_file.h"
 #include "uq/ensemble.h"
 #include "uq/h5_store.h"
 #include "uq/mpi_env.h"
 #include "uq/scatter_test.h"
-#include "calib/measured_specimens.h"
 
 #include <omp.h>
 
@@ -168,8 +168,7 @@ int cmd_ensemble(const EnsembleArgs& a) {
         const std::string unit = test == "compression" ? "1" : "m";
         std::string measured;
         if (mc && mc->sd_correlation_length > 0) {
-            const double ml = test == "compression" && mc->x_unit == "m" ? mc->sd_correlation_length / meas.specimen.diameter_m
-                                                                         : mc->sd_correlation_length;
+            const double ml = measured_curve_length(*mc, mc->sd_correlation_length, meas.specimen.diameter_m);
             measured = "; the measured scatter's: " + length_text(ml, unit) + " (" +
                        (mc->specimens.empty() || states_correlation_length(*mc)
                             ? std::string("stated in set.json")

@@ -255,11 +255,14 @@ Curve to_curve(const TestRun& run) {
 Curve measured_curve(const MeasuredCurve& m, double diameter) {
     Curve c;
     c.x = m.x;
-    if (m.x_unit == "m" && m.test == "compression")
-        for (double& x : c.x) x /= diameter;
+    for (double& x : c.x) x = measured_curve_length(m, x, diameter);
     c.force = m.y;
     c.branch = m.branch;
     return c;
+}
+
+double measured_curve_length(const MeasuredCurve& m, double length, double diameter) {
+    return m.x_unit == "m" && m.test == "compression" ? length / diameter : length;
 }
 
 namespace {

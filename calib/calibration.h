@@ -145,6 +145,9 @@ Curve to_curve(const TestRun& run);
 /// A measured curve as a Curve in the simulation's abscissa units (compression given in m is divided
 /// by `diameter`: fraction of D).
 Curve measured_curve(const MeasuredCurve& m, double diameter);
+/// A length along measured curve m (its sd_correlation_length, say) in measured_curve's abscissa: a
+/// compression curve given over metres is over fractions of the diameter there.
+double measured_curve_length(const MeasuredCurve& m, double length, double diameter);
 
 /// Score model runs against the measurements.
 Evaluation score(const ModelRuns& runs, const MeasuredSet& meas, const ObjectiveOptions& o);

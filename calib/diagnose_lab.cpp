@@ -38,8 +38,7 @@ OutputRows output_rows(const MeasuredSet& meas) {
         const bool by_specimen = mc.specimens.size() >= 2 && !states_correlation_length(mc);
         std::vector<std::vector<double>> at;  // [specimen][point]
         if (by_specimen) at = specimens_on(mc);
-        const double own = by_specimen ? 0.0 : mc.sd_correlation_length;
-        const double ell = mc.x_unit == "m" && t == "compression" ? own / meas.specimen.diameter_m : own;
+        const double ell = by_specimen ? 0.0 : measured_curve_length(mc, mc.sd_correlation_length, meas.specimen.diameter_m);
         for (std::size_t k = 0; k < c.x.size(); ++k) {
             rows.test.push_back(t);
             rows.x.push_back(c.x[k]);
