@@ -1,7 +1,8 @@
 // calibrate / study / convergence: the NLopt recalibration of the mean bond strengths per CoV.
 //
 // Output of `calibrate --out DIR` (schema apps/schemas/calibration-results.schema.json):
-//   DIR/history.jsonl     every evaluation, one JSON line each, fsynced as it is made (--resume reads it)
+//   DIR/history.jsonl     every evaluation, one JSON line each, fsynced as it is made (--resume reads it;
+//                         --replay FILE starts it with FILE's evaluations made with the same inputs)
 //   DIR/results.json      summary: inputs, seeds, version, best parameters, per-test errors, NLopt code,
 //                         evaluation count, wall time, full history (written atomically at the end)
 //   DIR/best_<test>.csv   measured curve and the best fit's seed-mean and per-seed curves on its grid
@@ -206,7 +207,20 @@ CalibrationResult calibrate_into(const fs::path& dir, const StudyConfig& cfg, co
     const int budget = (o.optimiser.global_algorithm.empty() ? 0 : o.optimiser.global_evaluations) +
                        (o.optimiser.local_algorithm.empty() ? 0 : o.optimiser.local_evaluations);
     o.progress = progress_printer(a.quiet, cov, budget);
+    std::error_code same_ec;
+    if (!a.replay.empty() && fs::exists(dir / "history.jsonl") && fs::equivalent(a.replay, dir / "history.jsonl", same_ec))
+        throw UsageError("--replay " + a.replay + ": this is the results folder's own history (" +
+                         (dir / "history.jsonl").string() + "); use --resume to continue from it");
     EvaluationLog log(dir / "history.jsonl", a.resume, fingerprint(evaluation_inputs(cfg, meas, cov)));
+    if (!a.replay.empty()) {  // also when quiet: what was taken from the other run
+        const std::size_t stale0 = log.stale(), unverified0 = log.unverified();
+        const std::size_t n = log.import(a.replay);
+        std::fprintf(stderr, "replay: %zu evaluations of %s copied into %s", n, a.replay.c_str(), log.path().c_str());
+        if (log.stale() > stale0) std::fprintf(stderr, "; %zu made with another configuration, data or CoV left out", log.stale() - stale0);
+        if (log.unverified() > unverified0)
+            std::fprintf(stderr, "; %zu without an inputs fingerprint copied unchecked", log.unverified() - unverified0);
+        std::fprintf(stderr, "\n");
+    }
     if (a.resume) {  // the two warnings also when quiet
         if (!a.quiet) std::fprintf(stderr, "resuming: %zu evaluations in %s\n", log.cached(), log.path().c_str());
         if (log.stale() > 0)

@@ -30,6 +30,7 @@ struct CalibrateArgs {
     std::string out;           ///< results folder
     std::string measurements;  ///< "" = the config's measured set
     bool resume = false;       ///< continue from out/history*.jsonl without repeating an evaluation
+    std::string replay;        ///< "" or another run's history: its evaluations with the same inputs are copied in and replayed
     bool quiet = false;
     int threads = 0;           ///< OpenMP threads (0 = default)
     std::optional<double> cov; ///< calibrate: the CoV; study: run only this CoV

@@ -5,8 +5,8 @@
 //   stalk demo [--out DIR] [--config FILE] [--seed N] [--threads N] [--quiet]
 //   stalk config [--out FILE] [--config FILE] [--seed N]
 //   stalk make-reference [--out DIR] [--quiet]
-//   stalk calibrate [--cov X] --out DIR [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
-//   stalk study --out DIR [--cov X] [--config FILE] [--measurements DIR] [--resume] [--threads N] [--quiet]
+//   stalk calibrate [--cov X] --out DIR [--config FILE] [--measurements DIR] [--resume] [--replay FILE] [--threads N] [--quiet]
+//   stalk study --out DIR [--cov X] [--config FILE] [--measurements DIR] [--resume] [--replay FILE] [--threads N] [--quiet]
 //   stalk convergence [--out DIR] [--config FILE] [--threads N] [--cov X] [--seeds 1 2 3] [--test T ...]
 //   stalk report --in DIR [--quiet]
 //   stalk measurements --in DIR [--json] [--quiet]
@@ -270,6 +270,10 @@ int main(int argc, char** argv) {
             cmd->add_option("--measurements", a.measurements, "measured set folder (default: the config's /measurements)")
                 ->check(CLI::ExistingDirectory);
             cmd->add_flag("--resume", a.resume, "continue from DIR's history without repeating an evaluation");
+            cmd->add_option("--replay", a.replay,
+                            "another run's evaluation history (e.g. a diagnose folder's calibration_history.jsonl): its "
+                            "evaluations made with the same inputs are copied into DIR's history and not run again")
+                ->check(CLI::ExistingFile);
         }
     };
     CLI::App* cal = cli.add_subcommand("calibrate", "recalibrate the mean bond strengths at one CoV against all three tests");

@@ -393,6 +393,10 @@ EvaluationLog::EvaluationLog(std::filesystem::path file, bool resume, std::strin
         return;
     }
     std::ifstream in(file_);
+    read(in, [this](const nlohmann::json&, const Evaluation& e) { cache_[theta_key(e.theta)] = e; });
+}
+
+void EvaluationLog::read(std::istream& in, const std::function<void(const nlohmann::json&, const Evaluation&)>& take) {
     std::string line;
     while (std::getline(in, line)) {
         if (line.empty()) continue;
@@ -410,13 +414,29 @@ EvaluationLog::EvaluationLog(std::filesystem::path file, bool resume, std::strin
             continue;
         }
         if (!inputs_.empty() && it == j.end()) ++unverified_;
-        cache_[theta_key(e.theta)] = e;
+        take(j, e);
     }
+}
+
+std::size_t EvaluationLog::import(const std::filesystem::path& other) {
+    std::ifstream in(other);
+    if (!in) throw std::runtime_error("cannot read the evaluation history " + other.string());
+    std::size_t n = 0;
+    read(in, [&](const nlohmann::json& j, const Evaluation& e) {
+        if (cache_.count(theta_key(e.theta))) return;
+        write_line(j, e);  // as it was: a line without a fingerprint stays unverified for a later --resume
+        ++n;
+    });
+    return n;
 }
 
 void EvaluationLog::append(const Evaluation& e) {
     nlohmann::json j = to_json(e);
     if (!inputs_.empty()) j["inputs"] = inputs_;
+    write_line(j, e);
+}
+
+void EvaluationLog::write_line(const nlohmann::json& j, const Evaluation& e) {
     const std::string line = j.dump() + "\n";
     const int fd = ::open(file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
     if (fd < 0) throw std::runtime_error("cannot open " + file_.string() + " for appending");

@@ -164,6 +164,12 @@ std::string fingerprint(const nlohmann::json& j);
 class EvaluationLog {
    public:
     explicit EvaluationLog(std::filesystem::path file, bool resume, std::string inputs = "");
+    /// Another run's history (e.g. a diagnose folder's calibration_history.jsonl): its lines with this
+    /// log's fingerprint (or none, counted in unverified()) that are not cached yet are appended to this
+    /// log's file and cached, so that a later --resume of this folder replays them too. Lines with another
+    /// fingerprint are counted in stale(). Returns the number imported. A missing or unreadable file
+    /// throws std::runtime_error naming it.
+    std::size_t import(const std::filesystem::path& other);
     void append(const Evaluation& e);
     std::optional<Evaluation> lookup(const std::vector<double>& theta) const;
     std::size_t cached() const { return cache_.size(); }
@@ -176,6 +182,9 @@ class EvaluationLog {
     std::string inputs_;
     std::map<std::string, Evaluation> cache_;
     std::size_t stale_ = 0, unverified_ = 0;
+    /// Calls `take` with each valid line of `in` whose fingerprint matches (counting stale and unverified).
+    void read(std::istream& in, const std::function<void(const nlohmann::json&, const Evaluation&)>& take);
+    void write_line(const nlohmann::json& j, const Evaluation& e);  ///< append one line (fsynced) and cache it
 };
 
 struct CalibrationOptions {

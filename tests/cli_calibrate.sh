@@ -56,6 +56,26 @@ grep -q "3 evaluations (+0 replayed)" "$out/log2b" && grep -q "3 evaluations in 
 grep -q "0 evaluations (+3 replayed)" "$out/log2c" && grep -q "3 evaluations in .* carry no inputs fingerprint" "$out/err2c" ||
   fail "resume of an old history: $(cat "$out/log2c" "$out/err2c")"
 
+# replay another run's history (as a diagnose folder's calibration_history.jsonl) into a new folder: every
+# evaluation copied and replayed, the new folder's history complete for its own --resume; lines made with
+# other inputs are left out; naming the folder's own history is refused before anything is touched
+cp "$out/c/history.jsonl" "$out/calibration_history.jsonl"
+"$stalk" calibrate --cov 0.4 --config "$cfg" --measurements "$meas" --out "$out/c_rep" --threads 1 -q --replay "$out/calibration_history.jsonl" > "$out/log2d" 2> "$out/err2d"
+grep -q "0 evaluations (+3 replayed)" "$out/log2d" && grep -q "replay: 3 evaluations of .* copied into" "$out/err2d" ||
+  fail "replay: $(cat "$out/log2d" "$out/err2d")"
+cmp -s "$out/c/history.jsonl" "$out/c_rep/history.jsonl" || fail "the replayed history differs from its source"
+"$stalk" calibrate --cov 0.4 --config "$cfg" --measurements "$meas" --out "$out/c_rep" --threads 1 -q --resume > "$out/log2e"
+grep -q "0 evaluations (+3 replayed)" "$out/log2e" || fail "resume after a replay: $(cat "$out/log2e")"
+"$stalk" calibrate --cov 0.4 --config "$out/other.json" --measurements "$meas" --out "$out/c_rep2" --threads 1 -q --replay "$out/calibration_history.jsonl" > "$out/log2f" 2> "$out/err2f"
+grep -q "3 evaluations (+0 replayed)" "$out/log2f" && grep -q "replay: 0 evaluations .*; 3 made with another configuration, data or CoV left out" "$out/err2f" ||
+  fail "replay with other inputs: $(cat "$out/log2f" "$out/err2f")"
+cp "$out/c_rep/history.jsonl" "$out/rep_before.jsonl"
+set +e
+"$stalk" calibrate --cov 0.4 --config "$cfg" --measurements "$meas" --out "$out/c_rep" --threads 1 -q --replay "$out/c_rep/history.jsonl" 2> "$out/err2g"; rc=$?
+set -e
+[ $rc -eq 2 ] && grep -q "own history" "$out/err2g" || fail "--replay of the folder's own history: rc $rc $(cat "$out/err2g")"
+cmp -s "$out/rep_before.jsonl" "$out/c_rep/history.jsonl" || fail "a refused --replay changed the history"
+
 # bad input: exit 2 with file, field and rule
 set +e
 "$stalk" calibrate --cov 1.5 --config "$cfg" --out "$out/x" 2> "$out/err1"; rc1=$?
