@@ -79,6 +79,17 @@ json evaluation_inputs(const StudyConfig& cfg, const MeasuredSet& meas, double c
     return j;
 }
 
+std::size_t replay_into(EvaluationLog& log, const std::string& file) {
+    const std::size_t stale0 = log.stale(), unverified0 = log.unverified();
+    const std::size_t n = log.import(file);
+    std::fprintf(stderr, "replay: %zu evaluations of %s copied into %s", n, file.c_str(), log.path().c_str());
+    if (log.stale() > stale0) std::fprintf(stderr, "; %zu made with another configuration, data or CoV left out", log.stale() - stale0);
+    if (log.unverified() > unverified0)
+        std::fprintf(stderr, "; %zu without an inputs fingerprint copied unchecked", log.unverified() - unverified0);
+    std::fprintf(stderr, "\n");
+    return n;
+}
+
 namespace {
 
 constexpr const char* kSchemaVersion = "stalk-calibration-results/1";
@@ -212,15 +223,7 @@ CalibrationResult calibrate_into(const fs::path& dir, const StudyConfig& cfg, co
         throw UsageError("--replay " + a.replay + ": this is the results folder's own history (" +
                          (dir / "history.jsonl").string() + "); use --resume to continue from it");
     EvaluationLog log(dir / "history.jsonl", a.resume, fingerprint(evaluation_inputs(cfg, meas, cov)));
-    if (!a.replay.empty()) {  // also when quiet: what was taken from the other run
-        const std::size_t stale0 = log.stale(), unverified0 = log.unverified();
-        const std::size_t n = log.import(a.replay);
-        std::fprintf(stderr, "replay: %zu evaluations of %s copied into %s", n, a.replay.c_str(), log.path().c_str());
-        if (log.stale() > stale0) std::fprintf(stderr, "; %zu made with another configuration, data or CoV left out", log.stale() - stale0);
-        if (log.unverified() > unverified0)
-            std::fprintf(stderr, "; %zu without an inputs fingerprint copied unchecked", log.unverified() - unverified0);
-        std::fprintf(stderr, "\n");
-    }
+    if (!a.replay.empty()) replay_into(log, a.replay);
     if (a.resume) {  // the two warnings also when quiet
         if (!a.quiet) std::fprintf(stderr, "resuming: %zu evaluations in %s\n", log.cached(), log.path().c_str());
         if (log.stale() > 0)

@@ -161,6 +161,9 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     double cov = 0;
     std::string source, meas_path;
     json calibration = nullptr;
+    if (!a.from.empty() && !a.replay.empty())
+        throw UsageError("--replay " + a.replay + " goes with an end-to-end run (--cov without --from): with --from " + a.from +
+                         " no calibration is run");
     if (!a.from.empty()) {
         fs::path file;
         const json r = read_calibration_results(a.from, file);
@@ -190,11 +193,12 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         if (!a.quiet) std::fprintf(stderr, "diagnose: calibrating at CoV %.2f first...\n", cov);
         // with the inputs' fingerprint, as calibrate writes it: calibrate --resume can replay this history
         EvaluationLog log(out.tmp() / "calibration_history.jsonl", false, fingerprint(evaluation_inputs(cfg, meas, cov)));
+        if (!a.replay.empty()) replay_into(log, a.replay);
         const CalibrationResult r = calibrate(lab, meas, o, &log);
         if (r.interrupted) throw Cancelled{};  // nothing written: the folder is removed
         params = r.best.params;
         calibration = {{"parameters_Pa", params}, {"parameters", parameters_json(o.space, params)},
-                       {"objective", r.best.objective}, {"evaluations", r.evaluations},
+                       {"objective", r.best.objective}, {"evaluations", r.evaluations}, {"replayed", r.replayed},
                        {"nlopt", r.nlopt_message}, {"history", "calibration_history.jsonl"}};
     }
     align_protocols(lab, meas);

@@ -24,6 +24,10 @@ nlohmann::json read_calibration_results(const std::string& from, std::filesystem
 /// What a calibration evaluation depends on besides theta (cmd_calibrate.cpp): its fingerprint keys the
 /// evaluation history, so that --resume replays only what the same inputs made.
 nlohmann::json evaluation_inputs(const StudyConfig& cfg, const MeasuredSet& meas, double cov);
+/// `--replay FILE` of calibrate, study and an end-to-end diagnose: FILE's evaluations made with log's
+/// inputs are copied into log's history (EvaluationLog::import) and so replayed; says on stderr (also
+/// when quiet) how many, and how many were left out or copied unchecked.
+std::size_t replay_into(EvaluationLog& log, const std::string& file);
 
 struct CalibrateArgs {
     std::string config;        ///< "" = defaults
@@ -52,6 +56,7 @@ struct EnsembleArgs {
 struct DiagnoseArgs {
     std::string from;          ///< calibration results folder or its results.json ("" = end to end: calibrate first)
     std::string config, measurements, out;
+    std::string replay;        ///< end to end: "" or a calibration history whose evaluations with the same inputs are replayed
     std::optional<double> cov; ///< end to end: the CoV; with --from it must match
     bool quiet = false;
     int threads = 0;

@@ -10,7 +10,7 @@
 //   stalk convergence [--out DIR] [--config FILE] [--threads N] [--cov X] [--seeds 1 2 3] [--test T ...]
 //   stalk report --in DIR [--quiet]
 //   stalk measurements --in DIR [--json] [--quiet]
-//   stalk diagnose --out DIR (--from CALIBRATION_DIR | --cov X) [--config FILE] [--measurements DIR] [--threads N] [--quiet]
+//   stalk diagnose --out DIR (--from CALIBRATION_DIR | --cov X [--replay FILE]) [--config FILE] [--measurements DIR] [--threads N] [--quiet]
 //   stalk make-synthetic --out DIR [--truth FILE] [--effect NAME=VALUE ...] [--specimens N] [--first-seed S]
 //                        [--noise F] [--noise-seed S] [--cov X] [--bending-travel M] [--compression-deflection F] [--config FILE]
 //                        [--specimen-curves]
@@ -318,6 +318,10 @@ int main(int argc, char** argv) {
     diag->add_option("--measurements", diag_a.measurements, "measured set folder (default: the calibration's)")->check(CLI::ExistingDirectory);
     diag->add_option("--out", diag_a.out, "results folder (written atomically)")->required();
     CLI::Option* diag_cov_opt = diag->add_option("--cov", diag_cov, "end to end without --from: calibrate at this CoV first")->check(CLI::Range(0.0, 1.0));
+    diag->add_option("--replay", diag_a.replay,
+                     "end to end: a calibration history (calibrate's history.jsonl, a diagnose folder's "
+                     "calibration_history.jsonl) whose evaluations made with the same inputs are not run again")
+        ->check(CLI::ExistingFile);
     diag->add_option("--threads", diag_a.threads, "OpenMP threads (0 = default); results do not depend on it")->check(CLI::NonNegativeNumber);
     diag->add_flag("--quiet,-q", diag_a.quiet, "no progress output");
     app::SyntheticArgs syn_a;

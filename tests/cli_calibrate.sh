@@ -196,7 +196,7 @@ p = json.load(open(sys.argv[2]))["rows"][0]["parameters"]
 assert abs(float(row[5]) / p["softening"] - 1) < 5e-3 and abs(float(row[4]) * 1e6 / p["E_Pa"] - 1) < 5e-3, (row, p)
 print("study.md with E and softening:", row[4], row[5])
 PY
-# diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input# diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input
+# diagnose from the calibration folder (a small screening so CI can afford it), its report, bad input
 cat > "$out/diag.json" <<'JSON'
 {"diagnosis": {"seeds": [1], "noise_members": 4, "refit_iterations": 1, "candidates": ["compliance", "seating"],
                "polish": false, "mc_draws": 200}}
@@ -226,6 +226,25 @@ for r in d["rounds"]:
         assert f["iterations"] >= 1 and f["step"] >= 0 and f["stayed_at_start"] == (f["step"] < 1e-6) and f["status"], f
 PY
 test -s "$out/d/residual_bending.csv" && test -s "$out/d/plots/diagnosis_residual_bending.png" || fail "diagnose outputs missing"
+# end to end with the calibration replayed from that folder's history: the same calibrated point, so the
+# same diagnosis as --from; --replay beside --from is refused (no calibration is run there)
+"$stalk" diagnose --cov 0.4 --config "$out/diag_cfg.json" --measurements "$meas" --replay "$out/c/history.jsonl" \
+  --out "$out/d_e2e" --threads 1 -q > "$out/log5b" 2> "$out/err5b" || fail "end-to-end diagnose with --replay: $(cat "$out/err5b")"
+grep -q "replay: 3 evaluations of .* copied into" "$out/err5b" || fail "end-to-end --replay: $(cat "$out/err5b")"
+/usr/bin/python3 - "$out/d/diagnosis.json" "$out/d_e2e/diagnosis.json" <<'PY'
+import json, sys
+a, b = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
+cal = b["inputs"]["calibration"]
+assert cal["evaluations"] == 0 and cal["replayed"] == 3, cal
+assert b["inputs"]["parameters_Pa"] == a["inputs"]["parameters_Pa"], (a["inputs"], b["inputs"])
+for k in ("initial", "rounds", "found", "conclusion"):
+    assert a[k] == b[k], k
+PY
+set +e
+"$stalk" diagnose --from "$out/c" --replay "$out/c/history.jsonl" --out "$out/d_bad" 2> "$out/err5c"; rc=$?
+set -e
+[ "$rc" -eq 2 ] && grep -q "replay .* goes with an end-to-end run" "$out/err5c" && test ! -e "$out/d_bad" ||
+  fail "--replay with --from: rc $rc $(cat "$out/err5c")"
 "$stalk" report --in "$out/d" -q && grep -q "Diagnosis" "$out/d/report.md" && grep -q "Evidence per test" "$out/d/report.md" || fail "report lacks the diagnosis"
 # Ctrl-C / SIGTERM: the run stops within one poll (about 1 % of one test), exits 130, leaves no
 # temporary folder and keeps the complete results already in --out (this diagnosis takes about 24 s on
