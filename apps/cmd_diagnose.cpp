@@ -191,7 +191,8 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         o.cov = cov;
         o.stop = &g_stop_requested;
         if (!a.quiet) std::fprintf(stderr, "diagnose: calibrating at CoV %.2f first...\n", cov);
-        // with the inputs' fingerprint, as calibrate writes it: calibrate --resume can replay this history
+        // with the inputs' fingerprint, as calibrate writes it: calibrate --replay (or --resume, copied in
+        // as history.jsonl) and diagnose --replay can replay this history
         EvaluationLog log(out.tmp() / "calibration_history.jsonl", false, fingerprint(evaluation_inputs(cfg, meas, cov)));
         if (!a.replay.empty()) replay_into(log, a.replay);
         const CalibrationResult r = calibrate(lab, meas, o, &log);
