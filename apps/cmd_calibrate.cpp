@@ -218,8 +218,8 @@ CalibrationResult calibrate_into(const fs::path& dir, const StudyConfig& cfg, co
     const int budget = (o.optimiser.global_algorithm.empty() ? 0 : o.optimiser.global_evaluations) +
                        (o.optimiser.local_algorithm.empty() ? 0 : o.optimiser.local_evaluations);
     o.progress = progress_printer(a.quiet, cov, budget);
-    std::error_code same_ec;
-    if (!a.replay.empty() && fs::exists(dir / "history.jsonl") && fs::equivalent(a.replay, dir / "history.jsonl", same_ec))
+    std::error_code same_ec;  // (false, not an error, when the folder has no history yet)
+    if (!a.replay.empty() && fs::equivalent(a.replay, dir / "history.jsonl", same_ec))
         throw UsageError("--replay " + a.replay + ": this is the results folder's own history (" +
                          (dir / "history.jsonl").string() + "); use --resume to continue from it");
     EvaluationLog log(dir / "history.jsonl", a.resume, fingerprint(evaluation_inputs(cfg, meas, cov)));
