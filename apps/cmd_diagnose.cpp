@@ -10,6 +10,9 @@
 //   DIR/plots/*.png|svg|dat     residual against the abscissa with its +-2 sigma band; before/after
 //                               overlays on the measured curve
 //   DIR/run.json                provenance (marks DIR as a stalk results folder)
+//   DIR/calibration_history.jsonl   end to end (--cov): the calibration's evaluations
+//   DIR.calibration_history.jsonl   beside DIR, only when an end-to-end run stops: the calibration
+//                               evaluations made so far, for a rerun with --replay
 #include "apps/commands.h"
 #include "apps/config.h"
 #include "apps/report.h"
@@ -152,6 +155,24 @@ void print_summary(const Diagnosis& d) {
     std::printf("%s (%d model points, %.0f s)\n", d.conclusion.c_str(), d.evaluations, d.wall_seconds);
 }
 
+/// The calibration evaluations of an end-to-end run that stopped, appended to `kept` (lines already
+/// there are not repeated; lines of other inputs there stay). Never throws: it runs while an exception
+/// unwinds, and says on stderr what it kept or why it could not.
+void keep_history(const fs::path& history, const fs::path& kept, const std::string& inputs) noexcept {
+    try {
+        std::error_code ec;
+        const auto size = fs::file_size(history, ec);
+        if (ec || size == 0) return;
+        EvaluationLog saved(kept, true, inputs);
+        const std::size_t before = saved.cached();
+        const std::size_t added = saved.import(history);
+        std::fprintf(stderr, "diagnose: %zu calibration evaluations kept in %s (%zu new); the same command with --replay %s "
+                             "reuses them\n", before + added, kept.c_str(), added, kept.c_str());
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "diagnose: could not keep the calibration evaluations in %s: %s\n", kept.c_str(), e.what());
+    }
+}
+
 }  // namespace
 
 int cmd_diagnose(const DiagnoseArgs& a) {
@@ -186,55 +207,78 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     const MeasuredSet meas = load_measured_set(meas_path);
     ResultsDir out(a.out);
     LabSetup lab = program_lab(cfg);
-    if (a.from.empty()) {  // calibrate first
-        CalibrationOptions o = cfg.calibration;
-        o.cov = cov;
-        o.stop = &g_stop_requested;
-        if (!a.quiet) std::fprintf(stderr, "diagnose: calibrating at CoV %.2f first...\n", cov);
-        // with the inputs' fingerprint, as calibrate writes it: calibrate --replay (or --resume, copied in
-        // as history.jsonl) and diagnose --replay can replay this history
-        EvaluationLog log(out.tmp() / "calibration_history.jsonl", false, fingerprint(evaluation_inputs(cfg, meas, cov)));
-        if (!a.replay.empty()) replay_into(log, a.replay);
-        const CalibrationResult r = calibrate(lab, meas, o, &log);
-        if (r.interrupted) throw Cancelled{};  // nothing written: the folder is removed
-        params = r.best.params;
-        calibration = {{"parameters_Pa", params}, {"parameters", parameters_json(o.space, params)},
-                       {"objective", r.best.objective}, {"evaluations", r.evaluations}, {"replayed", r.replayed},
-                       {"nlopt", r.nlopt_message}, {"history", "calibration_history.jsonl"}};
+    // An end-to-end run that stops after calibration evaluations (a signal, an error, a blow-up) keeps them
+    // beside the folder, merged into what an earlier stop kept there, so that a rerun with --replay does not
+    // calibrate again; what the temporary folder held is otherwise removed with it.
+    const fs::path kept = out.target().parent_path() / (out.target().filename().string() + ".calibration_history.jsonl");
+    const fs::path history = out.tmp() / "calibration_history.jsonl";
+    std::string history_inputs;
+    std::size_t replay_stale = 0;
+    try {
+        if (a.from.empty()) {  // calibrate first
+            CalibrationOptions o = cfg.calibration;
+            o.cov = cov;
+            o.stop = &g_stop_requested;
+            if (!a.quiet) std::fprintf(stderr, "diagnose: calibrating at CoV %.2f first...\n", cov);
+            // with the inputs' fingerprint, as calibrate writes it: calibrate --replay (or --resume, copied in
+            // as history.jsonl) and diagnose --replay can replay this history
+            history_inputs = fingerprint(evaluation_inputs(cfg, meas, cov));
+            EvaluationLog log(history, false, history_inputs);
+            if (!a.replay.empty()) {
+                replay_into(log, a.replay);
+                replay_stale = log.stale();
+            }
+            const CalibrationResult r = calibrate(lab, meas, o, &log);
+            if (r.interrupted) throw Cancelled{};  // nothing written: the folder is removed
+            params = r.best.params;
+            calibration = {{"parameters_Pa", params}, {"parameters", parameters_json(o.space, params)},
+                           {"objective", r.best.objective}, {"evaluations", r.evaluations}, {"replayed", r.replayed},
+                           {"nlopt", r.nlopt_message}, {"history", "calibration_history.jsonl"}};
+        }
+        align_protocols(lab, meas);
+        // the rows the calibration fitted: the same window (calibration.compression_max_deflection)
+        const MeasuredSet fit = fit_window(meas, cfg.calibration.objective);
+        const OutputRows rows = output_rows(fit);
+        const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space, cfg.diagnosis.cutting_seeds);
+        std::vector<double> theta0;
+        for (double p : params) theta0.push_back(std::log(p));
+        try {  // the calibrated point must be one the configuration's model takes (its count and bounds)
+            check_start(model, theta0);
+        } catch (const std::invalid_argument& e) {
+            throw UsageError(source + ": /best/parameters: " + e.what());
+        }
+        const auto say = [&](const std::string& s) {
+            if (!a.quiet) std::fprintf(stderr, "%s\n", s.c_str());
+        };
+        const Diagnosis d = diagnose(model, rows, theta0, cfg.diagnosis, say);
+        json j = to_json(d);
+        j["schema_version"] = "stalk-diagnosis/1";
+        j["program_version"] = STALK_VERSION;
+        j["command"] = a.command;
+        j["inputs"] = {{"source", source}, {"cov", cov}, {"parameters_Pa", params},
+                       {"parameters", parameters_json(cfg.calibration.space, params)}, {"config", to_json(cfg)},
+                       {"measurements", {{"name", meas.name}, {"path", meas_path}}}, {"calibration", calibration}};
+        write_file_atomically(out.tmp() / "diagnosis.json", [&](std::ostream& os) { os << j.dump(2) << '\n'; });
+        for (const char* t : {"bending", "compression"})
+            if (rows.has(t)) write_residual_csv(out.tmp() / (std::string("residual_") + t + ".csv"), d, t);
+        const json run = {{"program", {{"name", "stalk"}, {"version", STALK_VERSION}}}, {"command", a.command}, {"kind", "diagnosis"}};
+        write_file_atomically(out.tmp() / "run.json", [&](std::ostream& os) { os << run.dump(2) << '\n'; });
+        const fs::path plots = out.tmp() / "plots";
+        fs::create_directories(plots);
+        for (const Plot& p : diagnosis_plots(d, plots)) render_plot(plots, p);
+        out.commit();
+        // a kept history this run replayed in full lives on in the folder's calibration_history.jsonl
+        std::error_code ec;
+        if (!a.replay.empty() && replay_stale == 0 && fs::equivalent(a.replay, kept, ec)) {
+            fs::remove(kept, ec);
+            if (!ec && !a.quiet) std::fprintf(stderr, "diagnose: removed %s (its evaluations are in %s)\n", kept.c_str(),
+                                              (out.target() / "calibration_history.jsonl").c_str());
+        }
+        if (!a.quiet) print_summary(d);
+    } catch (...) {
+        if (a.from.empty()) keep_history(history, kept, history_inputs);
+        throw;
     }
-    align_protocols(lab, meas);
-    // the rows the calibration fitted: the same window (calibration.compression_max_deflection)
-    const MeasuredSet fit = fit_window(meas, cfg.calibration.objective);
-    const OutputRows rows = output_rows(fit);
-    const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space, cfg.diagnosis.cutting_seeds);
-    std::vector<double> theta0;
-    for (double p : params) theta0.push_back(std::log(p));
-    try {  // the calibrated point must be one the configuration's model takes (its count and bounds)
-        check_start(model, theta0);
-    } catch (const std::invalid_argument& e) {
-        throw UsageError(source + ": /best/parameters: " + e.what());
-    }
-    const auto say = [&](const std::string& s) {
-        if (!a.quiet) std::fprintf(stderr, "%s\n", s.c_str());
-    };
-    const Diagnosis d = diagnose(model, rows, theta0, cfg.diagnosis, say);
-    json j = to_json(d);
-    j["schema_version"] = "stalk-diagnosis/1";
-    j["program_version"] = STALK_VERSION;
-    j["command"] = a.command;
-    j["inputs"] = {{"source", source}, {"cov", cov}, {"parameters_Pa", params},
-                   {"parameters", parameters_json(cfg.calibration.space, params)}, {"config", to_json(cfg)},
-                   {"measurements", {{"name", meas.name}, {"path", meas_path}}}, {"calibration", calibration}};
-    write_file_atomically(out.tmp() / "diagnosis.json", [&](std::ostream& os) { os << j.dump(2) << '\n'; });
-    for (const char* t : {"bending", "compression"})
-        if (rows.has(t)) write_residual_csv(out.tmp() / (std::string("residual_") + t + ".csv"), d, t);
-    const json run = {{"program", {{"name", "stalk"}, {"version", STALK_VERSION}}}, {"command", a.command}, {"kind", "diagnosis"}};
-    write_file_atomically(out.tmp() / "run.json", [&](std::ostream& os) { os << run.dump(2) << '\n'; });
-    const fs::path plots = out.tmp() / "plots";
-    fs::create_directories(plots);
-    for (const Plot& p : diagnosis_plots(d, plots)) render_plot(plots, p);
-    out.commit();
-    if (!a.quiet) print_summary(d);
     std::printf("wrote %s\n", (fs::path(a.out) / "diagnosis.json").c_str());
     return 0;
 }

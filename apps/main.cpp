@@ -320,7 +320,8 @@ int main(int argc, char** argv) {
     CLI::Option* diag_cov_opt = diag->add_option("--cov", diag_cov, "end to end without --from: calibrate at this CoV first")->check(CLI::Range(0.0, 1.0));
     diag->add_option("--replay", diag_a.replay,
                      "end to end: a calibration history (calibrate's history.jsonl, a diagnose folder's "
-                     "calibration_history.jsonl) whose evaluations made with the same inputs are not run again")
+                     "calibration_history.jsonl, or OUT.calibration_history.jsonl, which a stopped end-to-end run "
+                     "leaves beside its folder) whose evaluations made with the same inputs are not run again")
         ->check(CLI::ExistingFile);
     diag->add_option("--threads", diag_a.threads, "OpenMP threads (0 = default); results do not depend on it")->check(CLI::NonNegativeNumber);
     diag->add_flag("--quiet,-q", diag_a.quiet, "no progress output");

@@ -226,16 +226,47 @@ for r in d["rounds"]:
         assert f["iterations"] >= 1 and f["step"] >= 0 and f["stayed_at_start"] == (f["step"] < 1e-6) and f["status"], f
 PY
 test -s "$out/d/residual_bending.csv" && test -s "$out/d/plots/diagnosis_residual_bending.png" || fail "diagnose outputs missing"
-# end to end with the calibration replayed from that folder's history: the same calibrated point, so the
-# same diagnosis as --from; --replay beside --from is refused (no calibration is run there)
-"$stalk" diagnose --cov 0.4 --config "$out/diag_cfg.json" --measurements "$meas" --replay "$out/c/history.jsonl" \
+interrupt() {  # interrupt SIGNAL DELAY LOG COMMAND...: the exit code of COMMAND after SIGNAL at DELAY s
+  local sig="$1" delay="$2" log="$3"; shift 3
+  "$@" > "$log" 2>&1 & local pid=$!
+  sleep "$delay"; kill -"$sig" "$pid"
+  local t0=$SECONDS rc=0; wait "$pid" || rc=$?
+  [ $((SECONDS - t0)) -le 10 ] || fail "$1 took $((SECONDS - t0)) s to stop after SIG$sig"
+  return $rc
+}
+# an end-to-end run stopped by a signal keeps its calibration evaluations beside its folder (here two
+# replayed ones and whatever it ran after them; the signal comes in the third evaluation or in the
+# diagnosis), and a second stop adds to that file without losing a line
+head -2 "$out/c/history.jsonl" > "$out/two.jsonl"
+kept="$out/d_e2e.calibration_history.jsonl"
+rc11=0; interrupt TERM 3 "$out/log11" "$stalk" diagnose --cov 0.4 --config "$out/diag_cfg.json" --measurements "$meas" \
+  --replay "$out/two.jsonl" --out "$out/d_e2e" --threads 1 -q || rc11=$?
+[ "$rc11" -eq 130 ] && grep -q "calibration evaluations kept in $kept" "$out/log11" && test ! -e "$out/d_e2e" ||
+  fail "end-to-end diagnose after SIGTERM: rc $rc11 $(cat "$out/log11")"
+head -2 "$kept" | cmp -s - "$out/two.jsonl" || fail "the kept history lost the replayed evaluations"
+cp "$kept" "$out/kept_first.jsonl"
+rc12=0; interrupt TERM 1 "$out/log12" "$stalk" diagnose --cov 0.4 --config "$out/diag_cfg.json" --measurements "$meas" \
+  --replay "$kept" --out "$out/d_e2e" --threads 1 -q || rc12=$?
+[ "$rc12" -eq 130 ] || fail "second end-to-end diagnose after SIGTERM: rc $rc12 $(cat "$out/log12")"
+head -n "$(wc -l < "$out/kept_first.jsonl")" "$kept" | cmp -s - "$out/kept_first.jsonl" || fail "a second stop lost kept evaluations"
+# end to end with the calibration replayed from the kept history: the same calibrated point, so the same
+# diagnosis as --from, and the kept file, now inside the folder's calibration_history.jsonl, is removed;
+# --replay beside --from is refused (no calibration is run there)
+"$stalk" diagnose --cov 0.4 --config "$out/diag_cfg.json" --measurements "$meas" --replay "$kept" \
   --out "$out/d_e2e" --threads 1 -q > "$out/log5b" 2> "$out/err5b" || fail "end-to-end diagnose with --replay: $(cat "$out/err5b")"
-grep -q "replay: 3 evaluations of .* copied into" "$out/err5b" || fail "end-to-end --replay: $(cat "$out/err5b")"
+grep -q "replay: [23] evaluations of .* copied into" "$out/err5b" || fail "end-to-end --replay: $(cat "$out/err5b")"
+test ! -e "$kept" || fail "the kept history was not removed after a complete run replayed it"
+/usr/bin/python3 - "$out/c/history.jsonl" "$out/d_e2e/calibration_history.jsonl" <<'PY' || fail "the end-to-end history differs from calibrate's"
+import json, sys
+a, b = ([json.loads(l) for l in open(f)] for f in sys.argv[1:])
+for e in a + b: e.pop("seconds")  # an evaluation run again takes another time, nothing else differs
+assert a == b, (a, b)
+PY
 /usr/bin/python3 - "$out/d/diagnosis.json" "$out/d_e2e/diagnosis.json" <<'PY'
 import json, sys
 a, b = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
 cal = b["inputs"]["calibration"]
-assert cal["evaluations"] == 0 and cal["replayed"] == 3, cal
+assert cal["evaluations"] + cal["replayed"] == 3 and cal["replayed"] >= 2, cal
 assert b["inputs"]["parameters_Pa"] == a["inputs"]["parameters_Pa"], (a["inputs"], b["inputs"])
 for k in ("initial", "rounds", "found", "conclusion"):
     assert a[k] == b[k], k
@@ -249,14 +280,6 @@ set -e
 # Ctrl-C / SIGTERM: the run stops within one poll (about 1 % of one test), exits 130, leaves no
 # temporary folder and keeps the complete results already in --out (this diagnosis takes about 24 s on
 # one core of the development machine, the ensemble about 8 s: the signal comes after 3 and 2 s)
-interrupt() {  # interrupt SIGNAL DELAY LOG COMMAND...: the exit code of COMMAND after SIGNAL at DELAY s
-  local sig="$1" delay="$2" log="$3"; shift 3
-  "$@" > "$log" 2>&1 & local pid=$!
-  sleep "$delay"; kill -"$sig" "$pid"
-  local t0=$SECONDS rc=0; wait "$pid" || rc=$?
-  [ $((SECONDS - t0)) -le 10 ] || fail "$1 took $((SECONDS - t0)) s to stop after SIG$sig"
-  return $rc
-}
 sum_before="$(sha256sum "$out/d/diagnosis.json")"
 rc9=0; interrupt TERM 3 "$out/log9" "$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" \
   --out "$out/d" --threads 1 -q || rc9=$?
