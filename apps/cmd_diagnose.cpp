@@ -163,6 +163,19 @@ void keep_history(const fs::path& history, const fs::path& kept, const std::stri
         std::error_code ec;
         const auto size = fs::file_size(history, ec);
         if (ec || size == 0) return;
+        if (fs::exists(kept, ec)) {  // an unreadable file would be taken for an empty one and get every line again
+            std::fstream f(kept, std::ios::in | std::ios::out | std::ios::binary);
+            if (!f) throw std::runtime_error("cannot open it for reading and writing");
+            f.seekg(0, std::ios::end);
+            if (f.tellg() > 0) {  // a line cut by a crash would swallow the next one: end it first
+                f.seekg(-1, std::ios::end);
+                if (f.get() != '\n') {
+                    f.seekp(0, std::ios::end);
+                    f.put('\n');
+                }
+            }
+            if (!f.flush()) throw std::runtime_error("cannot write to it");
+        }
         EvaluationLog saved(kept, true, inputs);
         const std::size_t before = saved.cached();
         const std::size_t added = saved.import(history);
@@ -214,6 +227,7 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     const fs::path history = out.tmp() / "calibration_history.jsonl";
     std::string history_inputs;
     std::size_t replay_stale = 0;
+    std::uintmax_t replayed_size = 0;  // of the replayed file, to remove a kept file only if nothing was added since
     try {
         if (a.from.empty()) {  // calibrate first
             CalibrationOptions o = cfg.calibration;
@@ -227,9 +241,11 @@ int cmd_diagnose(const DiagnoseArgs& a) {
             if (!a.replay.empty()) {
                 replay_into(log, a.replay);
                 replay_stale = log.stale();
+                std::error_code size_ec;
+                replayed_size = fs::file_size(a.replay, size_ec);
             }
             const CalibrationResult r = calibrate(lab, meas, o, &log);
-            if (r.interrupted) throw Cancelled{};  // nothing written: the folder is removed
+            if (r.interrupted) throw Cancelled{};  // the folder is removed; its evaluations are kept beside it
             params = r.best.params;
             calibration = {{"parameters_Pa", params}, {"parameters", parameters_json(o.space, params)},
                            {"objective", r.best.objective}, {"evaluations", r.evaluations}, {"replayed", r.replayed},
@@ -269,7 +285,8 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         out.commit();
         // a kept history this run replayed in full lives on in the folder's calibration_history.jsonl
         std::error_code ec;
-        if (!a.replay.empty() && replay_stale == 0 && fs::equivalent(a.replay, kept, ec)) {
+        if (!a.replay.empty() && replay_stale == 0 && fs::equivalent(a.replay, kept, ec) &&
+            fs::file_size(kept, ec) == replayed_size && !ec) {
             fs::remove(kept, ec);
             if (!ec && !a.quiet) std::fprintf(stderr, "diagnose: removed %s (its evaluations are in %s)\n", kept.c_str(),
                                               (out.target() / "calibration_history.jsonl").c_str());

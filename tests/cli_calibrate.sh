@@ -249,6 +249,7 @@ rc12=0; interrupt TERM 1 "$out/log12" "$stalk" diagnose --cov 0.4 --config "$out
   --replay "$kept" --out "$out/d_e2e" --threads 1 -q || rc12=$?
 [ "$rc12" -eq 130 ] || fail "second end-to-end diagnose after SIGTERM: rc $rc12 $(cat "$out/log12")"
 head -n "$(wc -l < "$out/kept_first.jsonl")" "$kept" | cmp -s - "$out/kept_first.jsonl" || fail "a second stop lost kept evaluations"
+[ "$(wc -l < "$kept")" -le 3 ] && [ -z "$(sort "$kept" | uniq -d)" ] || fail "a second stop repeated kept evaluations: $(wc -l < "$kept") lines"
 # end to end with the calibration replayed from the kept history: the same calibrated point, so the same
 # diagnosis as --from, and the kept file, now inside the folder's calibration_history.jsonl, is removed;
 # --replay beside --from is refused (no calibration is run there)
