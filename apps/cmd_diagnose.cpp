@@ -163,20 +163,7 @@ void keep_history(const fs::path& history, const fs::path& kept, const std::stri
         std::error_code ec;
         const auto size = fs::file_size(history, ec);
         if (ec || size == 0) return;
-        if (fs::exists(kept, ec)) {  // an unreadable file would be taken for an empty one and get every line again
-            std::fstream f(kept, std::ios::in | std::ios::out | std::ios::binary);
-            if (!f) throw std::runtime_error("cannot open it for reading and writing");
-            f.seekg(0, std::ios::end);
-            if (f.tellg() > 0) {  // a line cut by a crash would swallow the next one: end it first
-                f.seekg(-1, std::ios::end);
-                if (f.get() != '\n') {
-                    f.seekp(0, std::ios::end);
-                    f.put('\n');
-                }
-            }
-            if (!f.flush()) throw std::runtime_error("cannot write to it");
-        }
-        EvaluationLog saved(kept, true, inputs);
+        EvaluationLog saved(kept, true, inputs);  // refuses an unreadable file, ends a cut last line
         const std::size_t before = saved.cached();
         const std::size_t added = saved.import(history);
         std::fprintf(stderr, "diagnose: %zu calibration evaluations kept in %s (%zu new); the same command with --replay %s "

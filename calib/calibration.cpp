@@ -392,8 +392,22 @@ EvaluationLog::EvaluationLog(std::filesystem::path file, bool resume, std::strin
         std::filesystem::remove(file_);
         return;
     }
-    std::ifstream in(file_);
+    std::error_code ec;
+    if (!std::filesystem::exists(file_, ec)) return;
+    std::ifstream in(file_, std::ios::binary);
+    // an unreadable history taken for an empty one would get every evaluation again
+    if (!in) throw std::runtime_error("cannot read the evaluation history " + file_.string());
     read(in, [this](const nlohmann::json&, const Evaluation& e) { cache_[theta_key(e.theta)] = e; });
+    // a last line cut by a crash (skipped by read) is ended, so that the next line appended is not glued to it
+    in.clear();
+    in.seekg(0, std::ios::end);
+    if (in.tellg() <= 0) return;
+    in.seekg(-1, std::ios::end);
+    if (in.get() == '\n') return;
+    const int fd = ::open(file_.c_str(), O_WRONLY | O_APPEND);
+    const bool ok = fd >= 0 && ::write(fd, "\n", 1) == 1 && ::fsync(fd) == 0;
+    if (fd >= 0) ::close(fd);
+    if (!ok) throw std::runtime_error("cannot write the evaluation history " + file_.string());
 }
 
 void EvaluationLog::read(std::istream& in, const std::function<void(const nlohmann::json&, const Evaluation&)>& take) {

@@ -163,6 +163,9 @@ std::string fingerprint(const nlohmann::json& j);
 /// without one (a history written before session 20) is replayed unchecked (unverified()).
 class EvaluationLog {
    public:
+    /// resume: the file's lines with this fingerprint are cached (a missing file is an empty history; one
+    /// that exists but cannot be read throws std::runtime_error naming it); a last line cut by a crash is
+    /// ended with a newline so that appended lines stay lines. !resume: the file is removed.
     explicit EvaluationLog(std::filesystem::path file, bool resume, std::string inputs = "");
     /// Another run's history (e.g. a diagnose folder's calibration_history.jsonl): its lines with this
     /// log's fingerprint (or none, counted in unverified()) that are not cached yet are appended to this

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 
 using namespace stalk;
 using namespace stalk::testing;
@@ -217,6 +218,41 @@ TEST_CASE("the history replays only evaluations made with the same inputs", "[ca
     CHECK(from_old.cached() == 1);
     CHECK(from_old.unverified() == 1);
     CHECK(from_old.stale() == 0);
+}
+
+TEST_CASE("a history whose last line a crash cut is ended before the next line is appended", "[calibration]") {
+    const testing::TempDir tmp("history_cut");
+    const std::filesystem::path file = tmp.path / "history.jsonl";
+    Evaluation e1, e2;
+    e1.theta = {std::log(60e6), std::log(40e6), std::log(20e6)};
+    e1.params = {60e6, 40e6, 20e6};
+    e1.objective = 1.25;
+    e2 = e1;
+    e2.theta[0] = std::log(61e6);
+    e2.params[0] = 61e6;
+    e2.objective = 2.5;
+    {
+        EvaluationLog log(file, false, "inputs-A");
+        log.append(e1);
+    }
+    {
+        std::ofstream cut(file, std::ios::app);
+        cut << "{\"bending\":{\"area_rel\":0.1";  // the start of a line, as a crash leaves it
+    }
+    {
+        EvaluationLog log(file, true, "inputs-A");  // resume: the cut line is skipped and ended
+        CHECK(log.cached() == 1);
+        log.append(e2);
+    }
+    const EvaluationLog back(file, true, "inputs-A");
+    CHECK(back.cached() == 2);  // without the newline e2 would be glued to the cut line and lost
+    REQUIRE(back.lookup(e2.theta));
+    CHECK(back.lookup(e2.theta)->objective == 2.5);
+    std::ifstream in(file);
+    std::string line;
+    int lines = 0;
+    while (std::getline(in, line)) ++lines;
+    CHECK(lines == 3);  // e1, the cut line, e2
 }
 
 TEST_CASE("an interrupted calibration resumes to the same result", "[calibration][slow]") {
