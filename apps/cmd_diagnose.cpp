@@ -13,11 +13,15 @@
 //   DIR/calibration_history.jsonl   end to end (--cov): the calibration's evaluations
 //   DIR.calibration_history.jsonl   beside DIR, only when an end-to-end run stops: the calibration
 //                               evaluations made so far, for a rerun with --replay
+//   DIR/diagnosis_runs.jsonl    the diagnosis's simulations (calib/run_cache.h), for diagnose --runs
+//   DIR.diagnosis_runs.jsonl    beside DIR while the diagnosis runs (moved into DIR at the end): what a
+//                               stopped run kept; the same command run again reuses it
 #include "apps/commands.h"
 #include "apps/config.h"
 #include "apps/report.h"
 #include "apps/run_output.h"
 #include "calib/diagnose.h"
+#include "calib/run_cache.h"
 #include "calib/synthetic.h"
 #include "core/atomic_file.h"
 #include "core/csv_table.h"
@@ -29,6 +33,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -215,6 +220,8 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     std::string history_inputs;
     std::size_t replay_stale = 0;
     std::uintmax_t replayed_size = 0;  // of the replayed file, to remove a kept file only if nothing was added since
+    const fs::path runs_beside = out.target().parent_path() / (out.target().filename().string() + ".diagnosis_runs.jsonl");
+    std::shared_ptr<RunCache> runs;
     try {
         if (a.from.empty()) {  // calibrate first
             CalibrationOptions o = cfg.calibration;
@@ -242,7 +249,20 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         // the rows the calibration fitted: the same window (calibration.compression_max_deflection)
         const MeasuredSet fit = fit_window(meas, cfg.calibration.objective);
         const OutputRows rows = output_rows(fit);
-        const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space, cfg.diagnosis.cutting_seeds);
+        // the diagnosis's simulations, appended beside the folder as they end: a run that stops keeps them, the
+        // same command run again reuses them (and --runs another run's), a complete run moves them into the folder
+        runs = std::make_shared<RunCache>(runs_beside, fingerprint(json{{"diagnosis_runs", evaluation_inputs(cfg, meas, cov)}}));
+        const std::size_t runs_found = runs->cached();
+        if (runs_found > 0 && !a.quiet)
+            std::fprintf(stderr, "diagnose: %zu simulations in %s (a stopped run's) are reused\n", runs_found, runs_beside.c_str());
+        for (const std::string& f : a.runs) {
+            const std::size_t n = runs->import(f);
+            if (!a.quiet) std::fprintf(stderr, "diagnose: %zu simulations of %s are reused\n", n, f.c_str());
+        }
+        if (runs->stale() > 0 && !a.quiet)
+            std::fprintf(stderr, "diagnose: %zu simulations made with other inputs (configuration, data or CoV) are not used\n", runs->stale());
+        const std::size_t runs_appended0 = runs->appended();
+        const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space, cfg.diagnosis.cutting_seeds, runs);
         std::vector<double> theta0;
         for (double p : params) theta0.push_back(std::log(p));
         try {  // the calibrated point must be one the configuration's model takes (its count and bounds)
@@ -256,6 +276,7 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         const Diagnosis d = diagnose(model, rows, theta0, cfg.diagnosis, say);
         json j = to_json(d);
         j["schema_version"] = "stalk-diagnosis/1";
+        j["simulations"] = {{"run", runs->appended() - runs_appended0}, {"reused", runs->hits()}, {"file", "diagnosis_runs.jsonl"}};
         j["program_version"] = STALK_VERSION;
         j["command"] = a.command;
         j["inputs"] = {{"source", source}, {"cov", cov}, {"parameters_Pa", params},
@@ -270,6 +291,13 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         fs::create_directories(plots);
         for (const Plot& p : diagnosis_plots(d, plots)) render_plot(plots, p);
         out.commit();
+        {  // the simulations now belong to the folder (a later diagnose --runs DIR/diagnosis_runs.jsonl reuses them)
+            std::error_code ec;
+            if (fs::exists(runs_beside, ec)) fs::rename(runs_beside, out.target() / "diagnosis_runs.jsonl", ec);
+            if (ec) std::fprintf(stderr, "diagnose: could not move %s into %s: %s\n", runs_beside.c_str(), out.target().c_str(), ec.message().c_str());
+            if (!a.quiet)
+                std::fprintf(stderr, "diagnose: %zu simulations run, %zu reused\n", runs->appended() - runs_appended0, runs->hits());
+        }
         // a kept history this run replayed in full lives on in the folder's calibration_history.jsonl
         std::error_code ec;
         if (!a.replay.empty() && replay_stale == 0 && fs::equivalent(a.replay, kept, ec) &&
@@ -281,6 +309,9 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         if (!a.quiet) print_summary(d);
     } catch (...) {
         if (a.from.empty()) keep_history(history, kept, history_inputs);
+        if (runs && runs->cached() > 0)
+            std::fprintf(stderr, "diagnose: %zu diagnosis simulations kept in %s (%zu new); the same command reuses them\n",
+                         runs->cached(), runs_beside.c_str(), runs->appended());
         throw;
     }
     std::printf("wrote %s\n", (fs::path(a.out) / "diagnosis.json").c_str());

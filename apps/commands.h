@@ -57,6 +57,7 @@ struct DiagnoseArgs {
     std::string from;          ///< calibration results folder or its results.json ("" = end to end: calibrate first)
     std::string config, measurements, out;
     std::string replay;        ///< end to end: "" or a calibration history whose evaluations with the same inputs are replayed
+    std::vector<std::string> runs;  ///< diagnosis simulation files (DIR/diagnosis_runs.jsonl) whose simulations with the same inputs are reused
     std::optional<double> cov; ///< end to end: the CoV; with --from it must match
     bool quiet = false;
     int threads = 0;

@@ -10,7 +10,7 @@
 //   stalk convergence [--out DIR] [--config FILE] [--threads N] [--cov X] [--seeds 1 2 3] [--test T ...]
 //   stalk report --in DIR [--quiet]
 //   stalk measurements --in DIR [--json] [--quiet]
-//   stalk diagnose --out DIR (--from CALIBRATION_DIR | --cov X [--replay FILE]) [--config FILE] [--measurements DIR] [--threads N] [--quiet]
+//   stalk diagnose --out DIR (--from CALIBRATION_DIR | --cov X [--replay FILE]) [--runs FILE ...] [--config FILE] [--measurements DIR] [--threads N] [--quiet]
 //   stalk make-synthetic --out DIR [--truth FILE] [--effect NAME=VALUE ...] [--specimens N] [--first-seed S]
 //                        [--noise F] [--noise-seed S] [--cov X] [--bending-travel M] [--compression-deflection F] [--config FILE]
 //                        [--specimen-curves]
@@ -322,6 +322,11 @@ int main(int argc, char** argv) {
                      "end to end: a calibration history (calibrate's history.jsonl, a diagnose folder's "
                      "calibration_history.jsonl, or OUT.calibration_history.jsonl, which a stopped end-to-end run "
                      "leaves beside its folder) whose evaluations made with the same inputs are not run again")
+        ->check(CLI::ExistingFile);
+    diag->add_option("--runs", diag_a.runs,
+                     "diagnosis simulations to reuse (repeatable): another diagnose folder's diagnosis_runs.jsonl; "
+                     "those made with the same configuration, data and CoV are not run again (a stopped run's, "
+                     "OUT.diagnosis_runs.jsonl beside its folder, is reused without it)")
         ->check(CLI::ExistingFile);
     diag->add_option("--threads", diag_a.threads, "OpenMP threads (0 = default); results do not depend on it")->check(CLI::NonNegativeNumber);
     diag->add_flag("--quiet,-q", diag_a.quiet, "no progress output");

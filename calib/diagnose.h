@@ -73,11 +73,14 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
 
 namespace stalk {
+
+class RunCache;
 
 /// The rows of y (see the file comment).
 struct OutputRows {
@@ -125,8 +128,12 @@ struct DiagnosisModel {
 /// points x tests x seeds of a batch run in one OpenMP loop, each simulation single-threaded.
 /// cutting_seeds (DiagnoseOptions::cutting_seeds): each seed's cutting work is the mean over that many
 /// specimens, cutting_specimen_seed(seed, k) for k = 0 .. cutting_seeds - 1, summed in that order.
+/// cache: simulations found there (same inputs, test, seed, cutting specimen, theta and effects, to the
+/// bit) are not run again; every simulation run is appended to it as soon as it ends (calib/run_cache.h).
+/// The caller fingerprints the inputs (lab, measured grids, CoV, space); the outputs are the same bits
+/// either way, so the diagnosis is the same with or without the cache.
 DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
-                         const ParameterSpace& space, int cutting_seeds = 1);
+                         const ParameterSpace& space, int cutting_seeds = 1, std::shared_ptr<RunCache> cache = nullptr);
 /// A start theta0 the model can take: one value per theta name, each inside [theta_lower, theta_upper]
 /// (the refit moves inside the bounds). Throws std::invalid_argument naming the parameter, its value and
 /// the bounds; diagnose() calls it first.

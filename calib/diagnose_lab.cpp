@@ -3,11 +3,14 @@
 // OpenMP loop of single-threaded simulations.
 #include "calib/diagnose.h"
 #include "calib/measured_specimens.h"
+#include "calib/run_cache.h"
 
 #include "core/seeding.h"
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -69,7 +72,7 @@ OutputRows output_rows(const MeasuredSet& meas) {
 }
 
 DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const OutputRows& rows, double cov,
-                         const ParameterSpace& space, int cutting_seeds) {
+                         const ParameterSpace& space, int cutting_seeds, std::shared_ptr<RunCache> cache) {
     if (cutting_seeds < 1) throw std::invalid_argument("lab_model: cutting_seeds must be >= 1 (got " + std::to_string(cutting_seeds) + ")");
     DiagnosisModel m;
     m.cutting_seeds = cutting_seeds;
@@ -119,20 +122,35 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
         std::vector<std::string> failures(tasks.size());
         std::vector<std::exception_ptr> errors(tasks.size());  // what is not a failed simulation (Cancelled)
         std::vector<double> work(tasks.size(), 0.0);           // cutting work per task, averaged in task order below
+        // a task's outputs into `out` (curves) or `work` (cutting), from a simulation or from the cache
+        const auto store = [&](std::size_t k, const std::vector<double>& f) {
+            const Task& t = tasks[k];
+            const std::vector<std::size_t>& r = t.test == 0 ? rb : rc;
+            if (t.test == 2) work[k] = f[0];
+            else
+                for (std::size_t i = 0; i < r.size(); ++i) out[t.p](r[i], t.s) = f[i];
+        };
+        std::vector<std::size_t> todo;  // the tasks the cache does not answer
+        for (std::size_t k = 0; k < tasks.size(); ++k) {
+            const Task& t = tasks[k];
+            const std::size_t want = t.test == 0 ? rb.size() : t.test == 1 ? rc.size() : 1;
+            const std::optional<std::vector<double>> hit =
+                cache ? cache->lookup(RunCache::key(t.test, seeds[t.s], t.sub, points[t.p].theta, points[t.p].effects)) : std::nullopt;
+            if (hit && hit->size() == want) store(k, *hit);
+            else todo.push_back(k);
+        }
 #pragma omp parallel for schedule(dynamic, 1)
-        for (std::ptrdiff_t k = 0; k < static_cast<std::ptrdiff_t>(tasks.size()); ++k) {
+        for (std::ptrdiff_t kk = 0; kk < static_cast<std::ptrdiff_t>(todo.size()); ++kk) {
+            const std::size_t k = todo[static_cast<std::size_t>(kk)];
             const Task t = tasks[k];
             const LabSetup& L = labs[t.p];
             try {
-                if (t.test == 0) {
-                    const std::vector<double> f = resample(to_curve(run_bending(L.specimen, mats[t.p], L.bending, seeds[t.s], L.run)), bend_grid);
-                    for (std::size_t i = 0; i < rb.size(); ++i) out[t.p](rb[i], t.s) = f[i];
-                } else if (t.test == 1) {
-                    const std::vector<double> f = resample(to_curve(run_compression(L.specimen, mats[t.p], L.compression, seeds[t.s], L.run)), comp_grid);
-                    for (std::size_t i = 0; i < rc.size(); ++i) out[t.p](rc[i], t.s) = f[i];
-                } else {
-                    work[k] = run_cutting(L.specimen, mats[t.p], L.cutting, cutting_specimen_seed(seeds[t.s], t.sub), L.run).cutting_work;
-                }
+                std::vector<double> f;
+                if (t.test == 0) f = resample(to_curve(run_bending(L.specimen, mats[t.p], L.bending, seeds[t.s], L.run)), bend_grid);
+                else if (t.test == 1) f = resample(to_curve(run_compression(L.specimen, mats[t.p], L.compression, seeds[t.s], L.run)), comp_grid);
+                else f = {run_cutting(L.specimen, mats[t.p], L.cutting, cutting_specimen_seed(seeds[t.s], t.sub), L.run).cutting_work};
+                store(k, f);
+                if (cache) cache->put(t.test, seeds[t.s], t.sub, points[t.p].theta, points[t.p].effects, f);
             } catch (const std::exception& e) {
                 failures[k] = std::string(t.test == 0 ? "bending" : t.test == 1 ? "compression" : "cutting") + " seed " +
                               std::to_string(t.test == 2 ? cutting_specimen_seed(seeds[t.s], t.sub) : seeds[t.s]) + ": " + e.what();

@@ -206,6 +206,11 @@ import json, sys
 c = json.load(open(sys.argv[1])); c.update(json.load(open(sys.argv[2]))); json.dump(c, open(sys.argv[3], "w"))
 PY
 "$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d" --threads 1 -q > "$out/log5" || fail "diagnose failed"
+/usr/bin/python3 - "$out/diag_cfg.json" "$out/other_diag.json" <<'PY'
+import json, sys
+c = json.load(open(sys.argv[1])); c.setdefault("material", {}).setdefault("bond", {})["poisson"] = 0.25
+json.dump(c, open(sys.argv[2], "w"))
+PY
 /usr/bin/python3 - "$out/d/diagnosis.json" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
@@ -286,6 +291,48 @@ rc9=0; interrupt TERM 3 "$out/log9" "$stalk" diagnose --from "$out/c" --config "
   --out "$out/d" --threads 1 -q || rc9=$?
 [ "$rc9" -eq 130 ] && grep -q "interrupted" "$out/log9" || fail "diagnose after SIGTERM: rc $rc9 $(cat "$out/log9")"
 [ "$(sha256sum "$out/d/diagnosis.json")" = "$sum_before" ] || fail "an interrupted diagnose changed the previous diagnosis.json"
+# the diagnosis's simulations: a run stopped once some have ended keeps them beside its folder, the same
+# command run again reuses them and runs only the rest, with the same diagnosis as the uninterrupted run
+# (whose simulations are in d/diagnosis_runs.jsonl); --runs reuses another folder's, and simulations made
+# with other inputs are not used
+runs_kept="$out/d_r.diagnosis_runs.jsonl"
+"$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d_r" --threads 1 -q \
+  > "$out/log13" 2>&1 & pid=$!
+for _ in $(seq 600); do [ "$(cat "$runs_kept" 2>/dev/null | wc -l)" -ge 5 ] && break; sleep 0.1; done
+kill -TERM "$pid"; rc13=0; wait "$pid" || rc13=$?
+n_kept="$(wc -l < "$runs_kept")"
+[ "$rc13" -eq 130 ] && [ "$n_kept" -ge 5 ] && grep -q "$n_kept diagnosis simulations kept in $runs_kept" "$out/log13" && test ! -e "$out/d_r" ||
+  fail "a stopped diagnose did not keep its simulations: rc $rc13, $n_kept lines, $(cat "$out/log13")"
+"$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d_r" --threads 1 \
+  > /dev/null 2> "$out/err13" || fail "diagnose after a stop: $(cat "$out/err13")"
+grep -q "$n_kept simulations in $runs_kept (a stopped run's) are reused" "$out/err13" && test ! -e "$runs_kept" ||
+  fail "the kept simulations were not reused: $(cat "$out/err13")"
+"$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d_again" --threads 1 \
+  --runs "$out/d/diagnosis_runs.jsonl" > /dev/null 2> "$out/err14" || fail "diagnose --runs: $(cat "$out/err14")"
+grep -q "diagnose: 0 simulations run" "$out/err14" || fail "diagnose --runs ran simulations: $(cat "$out/err14")"
+"$stalk" diagnose --from "$out/c" --config "$out/other_diag.json" --measurements "$meas" --out "$out/d_other" --threads 1 \
+  --runs "$out/d/diagnosis_runs.jsonl" > /dev/null 2> "$out/err15" || fail "diagnose --runs, other inputs: $(cat "$out/err15")"
+/usr/bin/python3 - "$out/d" "$out/d_r" "$out/d_again" "$out/d_other" "$n_kept" "$out/err15" <<'PY' || fail "the diagnosis with reused simulations differs"
+import json, sys
+full, resumed, again, other = ([json.loads(l) for l in open(d + "/diagnosis_runs.jsonl")] for d in sys.argv[1:5])
+a, b, c = (json.load(open(d + "/diagnosis.json")) for d in sys.argv[1:4])
+n = a["simulations"]["run"]
+assert n == len(full) > int(sys.argv[5]) and a["simulations"]["reused"] == 0, a["simulations"]
+assert b["simulations"] == {"run": n - int(sys.argv[5]), "reused": int(sys.argv[5]), "file": "diagnosis_runs.jsonl"}, b["simulations"]
+assert c["simulations"]["run"] == 0 and c["simulations"]["reused"] == n, c["simulations"]
+# the same simulations, each once, whatever was reused (the stopped run's first, then the rest)
+key = lambda e: json.dumps({k: e[k] for k in e}, sort_keys=True)
+assert sorted(map(key, full)) == sorted(map(key, resumed)) == sorted(map(key, again)), "different simulation sets"
+for x in (b, c):
+    for k in a:
+        if k not in ("command", "simulations", "wall_seconds"):
+            assert a[k] == x[k], k
+# the Poisson ratio changed: none of the old simulations is used or copied in (this run's "reused" are
+# simulations it asked for twice), and the old ones are named as not used
+o = json.load(open(sys.argv[4] + "/diagnosis.json"))["simulations"]
+assert o["run"] == len(other) > 0 and all(e["inputs"] != full[0]["inputs"] for e in other), o
+assert ("%d simulations made with other inputs" % n) in open(sys.argv[6]).read()
+PY
 rc10=0; interrupt INT 2 "$out/log10" "$stalk" ensemble --config "$cfg" --measurements "$meas" --out "$out/e_int" --members 30 --threads 2 -q || rc10=$?
 [ "$rc10" -eq 130 ] || fail "ensemble after SIGINT: rc $rc10 $(cat "$out/log10")"
 test ! -e "$out/e_int" || fail "an interrupted ensemble left $out/e_int"

@@ -1,0 +1,160 @@
+#include "calib/run_cache.h"
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fcntl.h>
+#include <fstream>
+#include <stdexcept>
+#include <unistd.h>
+
+namespace stalk {
+
+namespace {
+
+std::string bits_of(double v) {
+    std::uint64_t b;
+    std::memcpy(&b, &v, sizeof b);
+    char buf[17];
+    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(b));
+    return buf;
+}
+
+double double_of(const std::string& s) {
+    if (s.size() != 16 || s.find_first_not_of("0123456789abcdef") != std::string::npos)
+        throw std::invalid_argument("not 16 hexadecimal digits: " + s);
+    const std::uint64_t b = std::stoull(s, nullptr, 16);
+    double v;
+    std::memcpy(&v, &b, sizeof v);
+    return v;
+}
+
+const char* test_name(int test) { return test == 0 ? "bending" : test == 1 ? "compression" : "cutting"; }
+
+int test_of(const std::string& name) {
+    if (name == "bending") return 0;
+    if (name == "compression") return 1;
+    if (name == "cutting") return 2;
+    throw std::invalid_argument("unknown test " + name);
+}
+
+}  // namespace
+
+std::string RunCache::key(int test, std::uint64_t seed, int sub, const std::vector<double>& theta,
+                          const std::vector<std::pair<std::string, double>>& effects) {
+    std::string k = std::string(test_name(test)) + ":" + std::to_string(seed) + ":" + std::to_string(sub) + "|";
+    for (double t : theta) k += bits_of(t) + ",";
+    k += "|";
+    for (const auto& [name, g] : effects) k += name + "=" + bits_of(g) + ",";
+    return k;
+}
+
+RunCache::RunCache(std::filesystem::path file, std::string inputs) : file_(std::move(file)), inputs_(std::move(inputs)) {
+    std::error_code ec;
+    if (!std::filesystem::exists(file_, ec)) return;
+    read(file_, false);
+    // a last line cut by a crash (skipped by read) is ended, so that the next line appended is not glued to it
+    std::ifstream in(file_, std::ios::binary);
+    in.seekg(0, std::ios::end);
+    if (!in || in.tellg() <= 0) return;
+    in.seekg(-1, std::ios::end);
+    if (in.get() == '\n') return;
+    std::lock_guard<std::mutex> lock(mutex_);
+    write_line("");
+}
+
+std::size_t RunCache::read(const std::filesystem::path& from, bool append) {
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(from, ec))
+        throw std::runtime_error("cannot read the simulation cache " + from.string() + ": not a regular file");
+    std::ifstream in(from, std::ios::binary);
+    if (!in) throw std::runtime_error("cannot read the simulation cache " + from.string());
+    std::size_t taken = 0;
+    std::string line;
+    while (std::getline(in, line)) {
+        if (line.empty()) continue;
+        std::string k;
+        std::vector<double> values;
+        nlohmann::json j;
+        try {  // a line cut by a crash is not valid JSON (it is the last one): ignored
+            j = nlohmann::json::parse(line);
+            if (j.at("inputs").get<std::string>() != inputs_) {
+                ++stale_;  // made with another configuration, data or CoV: never used
+                continue;
+            }
+            std::vector<double> theta;
+            for (const auto& t : j.at("theta")) theta.push_back(double_of(t.get<std::string>()));
+            std::vector<std::pair<std::string, double>> effects;
+            for (const auto& e : j.at("effects")) effects.emplace_back(e.at(0).get<std::string>(), double_of(e.at(1).get<std::string>()));
+            k = key(test_of(j.at("test").get<std::string>()), j.at("seed").get<std::uint64_t>(), j.at("sub").get<int>(), theta, effects);
+            values = j.at("values").get<std::vector<double>>();
+        } catch (const std::exception&) {
+            continue;
+        }
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (append && cache_.count(k)) continue;
+        if (append) write_line(j.dump());
+        cache_[k] = std::move(values);
+        ++taken;
+    }
+    return taken;
+}
+
+std::size_t RunCache::import(const std::filesystem::path& other) {
+    std::error_code ec;
+    if (!std::filesystem::exists(other, ec)) throw std::runtime_error("cannot read the simulation cache " + other.string() + ": no such file");
+    return read(other, true);
+}
+
+std::optional<std::vector<double>> RunCache::lookup(const std::string& k) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto it = cache_.find(k);
+    if (it == cache_.end()) return std::nullopt;
+    ++hits_;
+    return it->second;
+}
+
+void RunCache::put(int test, std::uint64_t seed, int sub, const std::vector<double>& theta,
+                   const std::vector<std::pair<std::string, double>>& effects, const std::vector<double>& values) {
+    for (double v : values)
+        if (!std::isfinite(v)) return;
+    nlohmann::json th = nlohmann::json::array(), ef = nlohmann::json::array();
+    for (double t : theta) th.push_back(bits_of(t));
+    for (const auto& [name, g] : effects) ef.push_back({name, bits_of(g)});
+    const nlohmann::json j = {{"inputs", inputs_}, {"test", test_name(test)}, {"seed", seed}, {"sub", sub},
+                              {"theta", th}, {"effects", ef}, {"values", values}};
+    const std::string k = key(test, seed, sub, theta, effects);
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (cache_.count(k)) return;
+    write_line(j.dump());
+    cache_[k] = values;
+}
+
+void RunCache::write_line(const std::string& text) {
+    const std::string line = text + "\n";
+    const int fd = ::open(file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    if (fd < 0) throw std::runtime_error("cannot open the simulation cache " + file_.string() + " for appending");
+    const bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size()) && ::fsync(fd) == 0;
+    ::close(fd);
+    if (!ok) throw std::runtime_error("cannot write the simulation cache " + file_.string());
+    if (!text.empty()) ++appended_;
+}
+
+std::size_t RunCache::cached() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return cache_.size();
+}
+
+std::size_t RunCache::appended() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return appended_;
+}
+
+std::size_t RunCache::hits() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return hits_;
+}
+
+}  // namespace stalk
