@@ -13,7 +13,8 @@
 //   DIR/calibration_history.jsonl   end to end (--cov): the calibration's evaluations
 //   DIR.calibration_history.jsonl   beside DIR, only when an end-to-end run stops: the calibration
 //                               evaluations made so far, for a rerun with --replay
-//   DIR/diagnosis_runs.jsonl    the diagnosis's simulations (calib/run_cache.h), for diagnose --runs
+//   DIR/diagnosis_runs.jsonl    the diagnosis's simulations (calib/run_cache.h): the same command run again,
+//                               or another with --runs, reuses them
 //   DIR.diagnosis_runs.jsonl    beside DIR while the diagnosis runs (moved into DIR at the end): what a
 //                               stopped run kept; the same command run again reuses it
 #include "apps/commands.h"
@@ -24,6 +25,7 @@
 #include "calib/run_cache.h"
 #include "calib/synthetic.h"
 #include "core/atomic_file.h"
+#include "core/bond_kernel.h"
 #include "core/csv_table.h"
 
 #include <omp.h>
@@ -250,18 +252,35 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         const MeasuredSet fit = fit_window(meas, cfg.calibration.objective);
         const OutputRows rows = output_rows(fit);
         // the diagnosis's simulations, appended beside the folder as they end: a run that stops keeps them, the
-        // same command run again reuses them (and --runs another run's), a complete run moves them into the folder
-        runs = std::make_shared<RunCache>(runs_beside, fingerprint(json{{"diagnosis_runs", evaluation_inputs(cfg, meas, cov)}}));
-        const std::size_t runs_found = runs->cached();
-        if (runs_found > 0 && !a.quiet)
-            std::fprintf(stderr, "diagnose: %zu simulations in %s (a stopped run's) are reused\n", runs_found, runs_beside.c_str());
-        for (const std::string& f : a.runs) {
-            const std::size_t n = runs->import(f);
-            if (!a.quiet) std::fprintf(stderr, "diagnose: %zu simulations of %s are reused\n", n, f.c_str());
+        // same command run again reuses them (and those of a complete run into the same folder, and --runs
+        // another folder's); a complete run links them into its folder. The fingerprint: what a simulation
+        // depends on besides its point, seed and test, the program's version and the engine's kernel variant
+        // (the variants agree to about 1e-12, not bitwise) included.
+        const json runs_inputs = {{"diagnosis_runs", evaluation_inputs(cfg, meas, cov)}, {"program_version", STALK_VERSION},
+                                  {"bond_kernel", to_string(bond_kernel_isa())}};
+        runs = std::make_shared<RunCache>(runs_beside, fingerprint(runs_inputs));
+        if (runs->cached() > 0 && !a.quiet)
+            std::fprintf(stderr, "diagnose: %zu simulations found in %s (a stopped run's): they are not run again\n", runs->cached(),
+                         runs_beside.c_str());
+        std::vector<fs::path> sources;
+        std::error_code own_ec;
+        if (fs::exists(out.target() / "diagnosis_runs.jsonl", own_ec)) sources.push_back(out.target() / "diagnosis_runs.jsonl");
+        for (const std::string& f : a.runs) sources.emplace_back(f);
+        for (const fs::path& f : sources) {
+            std::size_t n = 0;
+            try {
+                n = runs->import(f);
+            } catch (const RunCacheError& e) {
+                throw UsageError(std::string(f == out.target() / "diagnosis_runs.jsonl" ? "--out " + a.out + ": " : "--runs: ") + e.what());
+            }
+            if (!a.quiet) std::fprintf(stderr, "diagnose: %zu simulations of %s are not run again\n", n, f.c_str());
         }
         if (runs->stale() > 0 && !a.quiet)
-            std::fprintf(stderr, "diagnose: %zu simulations made with other inputs (configuration, data or CoV) are not used\n", runs->stale());
-        const std::size_t runs_appended0 = runs->appended();
+            std::fprintf(stderr, "diagnose: %zu simulations made with other inputs (configuration, data, CoV, program version or "
+                                 "kernel) are not used\n", runs->stale());
+        if (runs->skipped() > 0)
+            std::fprintf(stderr, "diagnose: %zu lines that are not simulations (cut by a crash?) were skipped\n", runs->skipped());
+        const std::size_t runs0 = runs->runs(), hits0 = runs->hits();
         const DiagnosisModel model = lab_model(lab, fit, rows, cov, cfg.calibration.space, cfg.diagnosis.cutting_seeds, runs);
         std::vector<double> theta0;
         for (double p : params) theta0.push_back(std::log(p));
@@ -276,7 +295,20 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         const Diagnosis d = diagnose(model, rows, theta0, cfg.diagnosis, say);
         json j = to_json(d);
         j["schema_version"] = "stalk-diagnosis/1";
-        j["simulations"] = {{"run", runs->appended() - runs_appended0}, {"reused", runs->hits()}, {"file", "diagnosis_runs.jsonl"}};
+        // the simulations into the folder: a second name for the file (it stays beside the folder until the
+        // folder is in place), or a copy where a link cannot be made
+        std::error_code link_ec;
+        const bool have_runs = fs::exists(runs_beside, link_ec);
+        if (have_runs) {
+            fs::create_hard_link(runs_beside, out.tmp() / "diagnosis_runs.jsonl", link_ec);
+            if (link_ec) {
+                link_ec.clear();
+                fs::copy_file(runs_beside, out.tmp() / "diagnosis_runs.jsonl", link_ec);
+            }
+        }
+        const bool linked = have_runs && !link_ec;
+        j["simulations"] = {{"run", runs->runs() - runs0}, {"reused", runs->hits() - hits0},
+                            {"file", linked ? json("diagnosis_runs.jsonl") : json(nullptr)}};
         j["program_version"] = STALK_VERSION;
         j["command"] = a.command;
         j["inputs"] = {{"source", source}, {"cov", cov}, {"parameters_Pa", params},
@@ -291,12 +323,13 @@ int cmd_diagnose(const DiagnoseArgs& a) {
         fs::create_directories(plots);
         for (const Plot& p : diagnosis_plots(d, plots)) render_plot(plots, p);
         out.commit();
-        {  // the simulations now belong to the folder (a later diagnose --runs DIR/diagnosis_runs.jsonl reuses them)
+        {  // the folder holds the simulations now (a later diagnose --runs DIR/diagnosis_runs.jsonl reuses them)
             std::error_code ec;
-            if (fs::exists(runs_beside, ec)) fs::rename(runs_beside, out.target() / "diagnosis_runs.jsonl", ec);
-            if (ec) std::fprintf(stderr, "diagnose: could not move %s into %s: %s\n", runs_beside.c_str(), out.target().c_str(), ec.message().c_str());
-            if (!a.quiet)
-                std::fprintf(stderr, "diagnose: %zu simulations run, %zu reused\n", runs->appended() - runs_appended0, runs->hits());
+            if (linked) fs::remove(runs_beside, ec);
+            if (have_runs && (!linked || ec))
+                std::fprintf(stderr, "diagnose: the simulations stay in %s (%s)\n", runs_beside.c_str(),
+                             (!linked ? link_ec : ec).message().c_str());
+            if (!a.quiet) std::fprintf(stderr, "diagnose: %zu simulations run, %zu reused\n", runs->runs() - runs0, runs->hits() - hits0);
         }
         // a kept history this run replayed in full lives on in the folder's calibration_history.jsonl
         std::error_code ec;
@@ -310,8 +343,8 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     } catch (...) {
         if (a.from.empty()) keep_history(history, kept, history_inputs);
         if (runs && runs->cached() > 0)
-            std::fprintf(stderr, "diagnose: %zu diagnosis simulations kept in %s (%zu new); the same command reuses them\n",
-                         runs->cached(), runs_beside.c_str(), runs->appended());
+            std::fprintf(stderr, "diagnose: %zu diagnosis simulations kept in %s (%zu run by this command); the same command "
+                                 "reuses them\n", runs->cached(), runs_beside.c_str(), runs->written());
         throw;
     }
     std::printf("wrote %s\n", (fs::path(a.out) / "diagnosis.json").c_str());

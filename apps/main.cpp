@@ -406,7 +406,7 @@ int main(int argc, char** argv) {
             return app::cmd_convergence(conv_a);
         }
     } catch (const Cancelled&) {
-        std::cerr << "\ninterrupted: the unfinished results were not kept\n";
+        std::cerr << "\ninterrupted: the unfinished results were not written (anything kept is named above)\n";
         return kExitInterrupted;
     } catch (const InputError& e) {
         std::cerr << "error: " << e.what() << '\n';

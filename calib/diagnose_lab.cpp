@@ -8,6 +8,7 @@
 #include "core/seeding.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <memory>
 #include <optional>
@@ -135,27 +136,37 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
             const Task& t = tasks[k];
             const std::size_t want = t.test == 0 ? rb.size() : t.test == 1 ? rc.size() : 1;
             const std::optional<std::vector<double>> hit =
-                cache ? cache->lookup(RunCache::key(t.test, seeds[t.s], t.sub, points[t.p].theta, points[t.p].effects)) : std::nullopt;
-            if (hit && hit->size() == want) store(k, *hit);
+                cache ? cache->lookup(RunCache::key(t.test, seeds[t.s], t.sub, points[t.p].theta, points[t.p].effects), want)
+                      : std::nullopt;
+            if (hit) store(k, *hit);
             else todo.push_back(k);
         }
+        std::atomic<bool> unwritable{false};  // the cache cannot be written: the rest of the batch is not run
 #pragma omp parallel for schedule(dynamic, 1)
         for (std::ptrdiff_t kk = 0; kk < static_cast<std::ptrdiff_t>(todo.size()); ++kk) {
+            if (unwritable.load(std::memory_order_relaxed)) continue;
             const std::size_t k = todo[static_cast<std::size_t>(kk)];
             const Task t = tasks[k];
             const LabSetup& L = labs[t.p];
+            std::vector<double> f;
             try {
-                std::vector<double> f;
                 if (t.test == 0) f = resample(to_curve(run_bending(L.specimen, mats[t.p], L.bending, seeds[t.s], L.run)), bend_grid);
                 else if (t.test == 1) f = resample(to_curve(run_compression(L.specimen, mats[t.p], L.compression, seeds[t.s], L.run)), comp_grid);
                 else f = {run_cutting(L.specimen, mats[t.p], L.cutting, cutting_specimen_seed(seeds[t.s], t.sub), L.run).cutting_work};
                 store(k, f);
-                if (cache) cache->put(t.test, seeds[t.s], t.sub, points[t.p].theta, points[t.p].effects, f);
             } catch (const std::exception& e) {
                 failures[k] = std::string(t.test == 0 ? "bending" : t.test == 1 ? "compression" : "cutting") + " seed " +
                               std::to_string(t.test == 2 ? cutting_specimen_seed(seeds[t.s], t.sub) : seeds[t.s]) + ": " + e.what();
+                continue;
             } catch (...) {
                 errors[k] = std::current_exception();
+                continue;
+            }
+            try {  // a cache that cannot be written is an error of the run (RunCacheError), not a failed simulation
+                if (cache) cache->put(t.test, seeds[t.s], t.sub, points[t.p].theta, points[t.p].effects, f);
+            } catch (...) {
+                errors[k] = std::current_exception();
+                unwritable.store(true, std::memory_order_relaxed);
             }
         }
         rethrow_task_errors(errors);

@@ -2,12 +2,14 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fcntl.h>
 #include <fstream>
 #include <stdexcept>
+#include <sys/types.h>
 #include <unistd.h>
 
 namespace stalk {
@@ -68,20 +70,24 @@ RunCache::RunCache(std::filesystem::path file, std::string inputs) : file_(std::
 std::size_t RunCache::read(const std::filesystem::path& from, bool append) {
     std::error_code ec;
     if (!std::filesystem::is_regular_file(from, ec))
-        throw std::runtime_error("cannot read the simulation cache " + from.string() + ": not a regular file");
+        throw RunCacheError("cannot read the simulation cache " + from.string() + ": not a regular file");
     std::ifstream in(from, std::ios::binary);
-    if (!in) throw std::runtime_error("cannot read the simulation cache " + from.string());
-    std::size_t taken = 0;
+    if (!in) throw RunCacheError("cannot read the simulation cache " + from.string());
+    std::size_t taken = 0, number = 0, good = 0, bad = 0, first_bad = 0;
     std::string line;
     while (std::getline(in, line)) {
+        ++number;
         if (line.empty()) continue;
         std::string k;
         std::vector<double> values;
         nlohmann::json j;
-        try {  // a line cut by a crash is not valid JSON (it is the last one): ignored
+        try {
             j = nlohmann::json::parse(line);
+            if (!j.at("values").is_array() || !j.at("theta").is_array()) throw std::invalid_argument("not a simulation");
             if (j.at("inputs").get<std::string>() != inputs_) {
-                ++stale_;  // made with another configuration, data or CoV: never used
+                std::lock_guard<std::mutex> lock(mutex_);
+                ++stale_;  // made with another configuration, data, CoV, program or kernel: never used
+                ++good;
                 continue;
             }
             std::vector<double> theta;
@@ -91,33 +97,45 @@ std::size_t RunCache::read(const std::filesystem::path& from, bool append) {
             k = key(test_of(j.at("test").get<std::string>()), j.at("seed").get<std::uint64_t>(), j.at("sub").get<int>(), theta, effects);
             values = j.at("values").get<std::vector<double>>();
         } catch (const std::exception&) {
+            if (bad++ == 0) first_bad = number;  // a line a crash cut (ended by the next run): skipped
             continue;
         }
+        ++good;
         std::lock_guard<std::mutex> lock(mutex_);
         if (append && cache_.count(k)) continue;
         if (append) write_line(j.dump());
         cache_[k] = std::move(values);
         ++taken;
     }
+    if (bad > 0 && good == 0)  // not one simulation: another kind of file
+        throw RunCacheError(from.string() + " line " + std::to_string(first_bad) +
+                            ": not a simulation of a diagnosis (a JSON object with inputs, test, seed, sub, theta, "
+                            "effects, values), and no line of it is; is it a diagnosis_runs.jsonl?");
+    std::lock_guard<std::mutex> lock(mutex_);
+    skipped_ += bad;
     return taken;
 }
 
 std::size_t RunCache::import(const std::filesystem::path& other) {
     std::error_code ec;
-    if (!std::filesystem::exists(other, ec)) throw std::runtime_error("cannot read the simulation cache " + other.string() + ": no such file");
+    if (!std::filesystem::exists(other, ec)) throw RunCacheError("cannot read the simulation cache " + other.string() + ": no such file");
     return read(other, true);
 }
 
-std::optional<std::vector<double>> RunCache::lookup(const std::string& k) const {
+std::optional<std::vector<double>> RunCache::lookup(const std::string& k, std::size_t size) const {
     std::lock_guard<std::mutex> lock(mutex_);
     const auto it = cache_.find(k);
-    if (it == cache_.end()) return std::nullopt;
+    if (it == cache_.end() || it->second.size() != size) return std::nullopt;
     ++hits_;
     return it->second;
 }
 
 void RunCache::put(int test, std::uint64_t seed, int sub, const std::vector<double>& theta,
                    const std::vector<std::pair<std::string, double>>& effects, const std::vector<double>& values) {
+    {
+        std::lock_guard<std::mutex> lock(mutex_);
+        ++runs_;
+    }
     for (double v : values)
         if (!std::isfinite(v)) return;
     nlohmann::json th = nlohmann::json::array(), ef = nlohmann::json::array();
@@ -127,19 +145,31 @@ void RunCache::put(int test, std::uint64_t seed, int sub, const std::vector<doub
                               {"theta", th}, {"effects", ef}, {"values", values}};
     const std::string k = key(test, seed, sub, theta, effects);
     std::lock_guard<std::mutex> lock(mutex_);
-    if (cache_.count(k)) return;
+    const auto it = cache_.find(k);
+    if (it != cache_.end() && it->second.size() == values.size()) return;  // (one of another length is replaced)
     write_line(j.dump());
+    ++written_;
     cache_[k] = values;
 }
 
 void RunCache::write_line(const std::string& text) {
     const std::string line = text + "\n";
     const int fd = ::open(file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    if (fd < 0) throw std::runtime_error("cannot open the simulation cache " + file_.string() + " for appending");
-    const bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size()) && ::fsync(fd) == 0;
+    if (fd < 0) throw RunCacheError("cannot open the simulation cache " + file_.string() + " for appending: " + std::strerror(errno));
+    const off_t end = ::lseek(fd, 0, SEEK_END);
+    const ssize_t n = ::write(fd, line.data(), line.size());
+    const int write_errno = errno;
+    bool ok = n == static_cast<ssize_t>(line.size());
+    // a line written in part (a full disk) is cut off again, so that the next append starts a line
+    if (!ok && n > 0 && end >= 0 && ::ftruncate(fd, end) != 0) {
+        // nothing more to do: the error below names the file, and the next open ends the cut line
+    }
+    const int sync_errno = ok && ::fsync(fd) != 0 ? errno : 0;
+    ok = ok && sync_errno == 0;
     ::close(fd);
-    if (!ok) throw std::runtime_error("cannot write the simulation cache " + file_.string());
-    if (!text.empty()) ++appended_;
+    if (!ok)
+        throw RunCacheError("cannot write the simulation cache " + file_.string() + ": " +
+                            std::strerror(sync_errno != 0 ? sync_errno : n < 0 ? write_errno : ENOSPC));
 }
 
 std::size_t RunCache::cached() const {
@@ -147,14 +177,29 @@ std::size_t RunCache::cached() const {
     return cache_.size();
 }
 
-std::size_t RunCache::appended() const {
+std::size_t RunCache::runs() const {
     std::lock_guard<std::mutex> lock(mutex_);
-    return appended_;
+    return runs_;
+}
+
+std::size_t RunCache::written() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return written_;
 }
 
 std::size_t RunCache::hits() const {
     std::lock_guard<std::mutex> lock(mutex_);
     return hits_;
+}
+
+std::size_t RunCache::skipped() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return skipped_;
+}
+
+std::size_t RunCache::stale() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return stale_;
 }
 
 }  // namespace stalk

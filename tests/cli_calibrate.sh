@@ -287,32 +287,47 @@ set -e
 # temporary folder and keeps the complete results already in --out (this diagnosis takes about 24 s on
 # one core of the development machine, the ensemble about 8 s: the signal comes after 3 and 2 s)
 sum_before="$(sha256sum "$out/d/diagnosis.json")"
+# (the folder's simulations are moved out first: the same command would reuse them and finish at once)
+mv "$out/d/diagnosis_runs.jsonl" "$out/full_runs.jsonl"
 rc9=0; interrupt TERM 3 "$out/log9" "$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" \
   --out "$out/d" --threads 1 -q || rc9=$?
 [ "$rc9" -eq 130 ] && grep -q "interrupted" "$out/log9" || fail "diagnose after SIGTERM: rc $rc9 $(cat "$out/log9")"
 [ "$(sha256sum "$out/d/diagnosis.json")" = "$sum_before" ] || fail "an interrupted diagnose changed the previous diagnosis.json"
 # the diagnosis's simulations: a run stopped once some have ended keeps them beside its folder, the same
 # command run again reuses them and runs only the rest, with the same diagnosis as the uninterrupted run
-# (whose simulations are in d/diagnosis_runs.jsonl); --runs reuses another folder's, and simulations made
+# (whose simulations were in d/diagnosis_runs.jsonl, now full_runs.jsonl); --runs reuses another folder's, and simulations made
 # with other inputs are not used
 runs_kept="$out/d_r.diagnosis_runs.jsonl"
 "$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d_r" --threads 1 -q \
   > "$out/log13" 2>&1 & pid=$!
 for _ in $(seq 600); do [ "$(cat "$runs_kept" 2>/dev/null | wc -l)" -ge 5 ] && break; sleep 0.1; done
-kill -TERM "$pid"; rc13=0; wait "$pid" || rc13=$?
-n_kept="$(wc -l < "$runs_kept")"
+kill -TERM "$pid" 2> /dev/null || true; rc13=0; wait "$pid" || rc13=$?
+n_kept="$(cat "$runs_kept" 2>/dev/null | wc -l)"
 [ "$rc13" -eq 130 ] && [ "$n_kept" -ge 5 ] && grep -q "$n_kept diagnosis simulations kept in $runs_kept" "$out/log13" && test ! -e "$out/d_r" ||
   fail "a stopped diagnose did not keep its simulations: rc $rc13, $n_kept lines, $(cat "$out/log13")"
 "$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d_r" --threads 1 \
   > /dev/null 2> "$out/err13" || fail "diagnose after a stop: $(cat "$out/err13")"
-grep -q "$n_kept simulations in $runs_kept (a stopped run's) are reused" "$out/err13" && test ! -e "$runs_kept" ||
+grep -q "$n_kept simulations found in $runs_kept (a stopped run's): they are not run again" "$out/err13" && test ! -e "$runs_kept" ||
   fail "the kept simulations were not reused: $(cat "$out/err13")"
+cp -r "$out/d_r" "$out/d_resumed"
 "$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d_again" --threads 1 \
-  --runs "$out/d/diagnosis_runs.jsonl" > /dev/null 2> "$out/err14" || fail "diagnose --runs: $(cat "$out/err14")"
+  --runs "$out/full_runs.jsonl" > /dev/null 2> "$out/err14" || fail "diagnose --runs: $(cat "$out/err14")"
 grep -q "diagnose: 0 simulations run" "$out/err14" || fail "diagnose --runs ran simulations: $(cat "$out/err14")"
 "$stalk" diagnose --from "$out/c" --config "$out/other_diag.json" --measurements "$meas" --out "$out/d_other" --threads 1 \
-  --runs "$out/d/diagnosis_runs.jsonl" > /dev/null 2> "$out/err15" || fail "diagnose --runs, other inputs: $(cat "$out/err15")"
-/usr/bin/python3 - "$out/d" "$out/d_r" "$out/d_again" "$out/d_other" "$n_kept" "$out/err15" <<'PY' || fail "the diagnosis with reused simulations differs"
+  --runs "$out/full_runs.jsonl" > /dev/null 2> "$out/err15" || fail "diagnose --runs, other inputs: $(cat "$out/err15")"
+# the same command into a complete folder reuses the folder's simulations; a --runs file that holds no
+# simulation is refused (exit 2, the option, the file and the rule), the folder untouched
+"$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d_r" --threads 1 \
+  > /dev/null 2> "$out/err16" || fail "diagnose into its own folder: $(cat "$out/err16")"
+grep -q "diagnose: 0 simulations run" "$out/err16" || fail "diagnose into its own folder ran simulations: $(cat "$out/err16")"
+set +e
+"$stalk" diagnose --from "$out/c" --config "$out/diag_cfg.json" --measurements "$meas" --out "$out/d_r" --threads 1 \
+  --runs "$out/c/history.jsonl" > /dev/null 2> "$out/err17"; rc17=$?
+set -e
+[ "$rc17" -eq 2 ] && grep -q -- "--runs: $out/c/history.jsonl line 1: not a simulation of a diagnosis" "$out/err17" &&
+  test -s "$out/d_r/diagnosis_runs.jsonl" || fail "a --runs file of another kind: rc $rc17 $(cat "$out/err17")"
+cp "$out/full_runs.jsonl" "$out/d/diagnosis_runs.jsonl"
+/usr/bin/python3 - "$out/d" "$out/d_resumed" "$out/d_again" "$out/d_other" "$n_kept" "$out/err15" <<'PY' || fail "the diagnosis with reused simulations differs"
 import json, sys
 full, resumed, again, other = ([json.loads(l) for l in open(d + "/diagnosis_runs.jsonl")] for d in sys.argv[1:5])
 a, b, c = (json.load(open(d + "/diagnosis.json")) for d in sys.argv[1:4])

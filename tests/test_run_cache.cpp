@@ -55,27 +55,30 @@ TEST_CASE("a cached simulation reads back to the same bits, for the same key onl
         c.put(2, 7, 1, theta, {}, {0.375});  // the same key again: not a second line
         c.put(1, 7, 0, theta, {}, {1.0, std::numeric_limits<double>::quiet_NaN()});  // not finite: not kept
         CHECK(c.cached() == 2);
-        CHECK(c.appended() == 2);
+        CHECK(c.written() == 2);
+        CHECK(c.runs() == 4);  // every simulation recorded counts as run, kept or not
     }
     CHECK(lines_of(file) == 2);
     RunCache again(file, "inputs-a");
     REQUIRE(again.cached() == 2);
-    const auto hit = again.lookup(RunCache::key(0, 7, 0, theta, effects));
+    const auto hit = again.lookup(RunCache::key(0, 7, 0, theta, effects), values.size());
     REQUIRE(hit);
     CHECK(same_bits(*hit, values));  // JSON numbers round-trip: the diagnosis sees the simulation's bits
-    CHECK(again.lookup(RunCache::key(2, 7, 1, theta, {})) == std::vector<double>{0.375});
+    CHECK(again.lookup(RunCache::key(2, 7, 1, theta, {}), 1) == std::vector<double>{0.375});
+    CHECK(again.hits() == 2);
+    CHECK_FALSE(again.lookup(RunCache::key(2, 7, 1, theta, {}), 2));  // another length: not the run asked for
     CHECK(again.hits() == 2);
     // any difference in the key is a miss: one ulp of one theta, an effect's size, their order, the seed,
     // the cutting specimen, the test
     std::vector<double> ulp = theta;
     ulp[1] = std::nextafter(ulp[1], 10.0);
-    CHECK_FALSE(again.lookup(RunCache::key(0, 7, 0, ulp, effects)));
-    CHECK_FALSE(again.lookup(RunCache::key(0, 7, 0, theta, {{"compliance", 5e-6}, {"seating", std::nextafter(1e-4, 1.0)}})));
-    CHECK_FALSE(again.lookup(RunCache::key(0, 7, 0, theta, {{"seating", 1e-4}, {"compliance", 5e-6}})));
-    CHECK_FALSE(again.lookup(RunCache::key(0, 8, 0, theta, effects)));
-    CHECK_FALSE(again.lookup(RunCache::key(2, 7, 0, theta, {})));
-    CHECK_FALSE(again.lookup(RunCache::key(1, 7, 0, theta, effects)));
-    CHECK_FALSE(again.lookup(RunCache::key(1, 7, 0, theta, {})));  // the NaN run
+    CHECK_FALSE(again.lookup(RunCache::key(0, 7, 0, ulp, effects), values.size()));
+    CHECK_FALSE(again.lookup(RunCache::key(0, 7, 0, theta, {{"compliance", 5e-6}, {"seating", std::nextafter(1e-4, 1.0)}}), values.size()));
+    CHECK_FALSE(again.lookup(RunCache::key(0, 7, 0, theta, {{"seating", 1e-4}, {"compliance", 5e-6}}), values.size()));
+    CHECK_FALSE(again.lookup(RunCache::key(0, 8, 0, theta, effects), values.size()));
+    CHECK_FALSE(again.lookup(RunCache::key(2, 7, 0, theta, {}), 1));
+    CHECK_FALSE(again.lookup(RunCache::key(1, 7, 0, theta, effects), values.size()));
+    CHECK_FALSE(again.lookup(RunCache::key(1, 7, 0, theta, {}), 2));  // the NaN run
     // other inputs (configuration, data, CoV): nothing used, every line counted as stale
     RunCache other(file, "inputs-b");
     CHECK(other.cached() == 0);
@@ -98,8 +101,20 @@ TEST_CASE("a simulation cache whose last line a crash cut skips it and ends it b
     }
     RunCache c(file, "x");
     CHECK(c.cached() == 2);  // the line after the cut one is whole
-    CHECK(c.lookup(RunCache::key(1, 5, 0, theta, {})) == std::vector<double>{3.5});
+    CHECK(c.skipped() == 1);  // the cut one, now ended, between two whole ones
+    CHECK(c.lookup(RunCache::key(1, 5, 0, theta, {}), 1) == std::vector<double>{3.5});
     CHECK(lines_of(file) == 3);
+    // outputs of another length under a key (not what the model asks for) are replaced by the next run's
+    c.put(0, 1, 0, theta, {}, {1.0, 2.0});
+    c.put(0, 1, 0, theta, {}, {1.0, 2.0, 3.0});
+    c.put(0, 1, 0, theta, {}, {1.0, 2.0, 3.0});
+    CHECK(c.written() == 2);
+    CHECK(RunCache(file, "x").lookup(RunCache::key(0, 1, 0, theta, {}), 3) == std::vector<double>{1.0, 2.0, 3.0});
+    // a file none of whose lines is a simulation (here a calibration history's kind of line) is refused
+    const auto foreign = dir.path / "history.jsonl";
+    std::ofstream(foreign) << R"({"inputs":"x","theta":[17.9,17.5,16.8],"objective":0.6})" << "\n";
+    CHECK_THROWS_WITH(RunCache(foreign, "x"), Catch::Contains("history.jsonl line 1: not a simulation of a diagnosis"));
+    CHECK_THROWS_AS(c.import(foreign), RunCacheError);
 }
 
 TEST_CASE("a simulation cache imports another file's lines of the same inputs once", "[run_cache]") {
@@ -119,13 +134,20 @@ TEST_CASE("a simulation cache imports another file's lines of the same inputs on
     CHECK(c.import(dir.path / "a.jsonl") == 0);
     CHECK(c.cached() == 2);
     CHECK(lines_of(dir.path / "c.jsonl") == 2);
-    CHECK(RunCache(dir.path / "c.jsonl", "x").lookup(RunCache::key(0, 2, 0, theta, {})) == std::vector<double>{2.0});
+    CHECK(RunCache(dir.path / "c.jsonl", "x").lookup(RunCache::key(0, 2, 0, theta, {}), 1) == std::vector<double>{2.0});
     CHECK_THROWS_WITH(c.import(dir.path / "missing.jsonl"), Catch::Contains("missing.jsonl"));
     CHECK_THROWS_WITH(RunCache(dir.path, "x"), Catch::Contains("cannot read the simulation cache"));  // a folder
 }
 
+namespace {
+struct Threads {  // OpenMP threads for one test case, one again after it (as ctest runs the suite)
+    explicit Threads(int n) { omp_set_num_threads(n); }
+    ~Threads() { omp_set_num_threads(1); }
+};
+}  // namespace
+
 TEST_CASE("the diagnosis model gives the same outputs from its simulation cache as from simulations", "[run_cache][diagnose]") {
-    omp_set_num_threads(2);
+    const Threads threads(2);
     TempDir dir("run_cache_model");
     const LabSetup lab = small_lab();
     const double cov = 0.4;
@@ -150,12 +172,12 @@ TEST_CASE("the diagnosis model gives the same outputs from its simulation cache 
     const std::vector<Eigen::MatrixXd> plain = lab_model(lab, meas, rows, cov, space, 2).run(points, seeds);
     auto first = std::make_shared<RunCache>(dir.path / "runs.jsonl", "fp");
     const std::vector<Eigen::MatrixXd> made = lab_model(lab, meas, rows, cov, space, 2, first).run(points, seeds);
-    CHECK(first->appended() == tasks);
+    CHECK(first->written() == tasks);
     CHECK(first->hits() == 0);
     auto second = std::make_shared<RunCache>(dir.path / "runs.jsonl", "fp");
     const std::vector<Eigen::MatrixXd> replayed = lab_model(lab, meas, rows, cov, space, 2, second).run(points, seeds);
     CHECK(second->hits() == tasks);
-    CHECK(second->appended() == 0);
+    CHECK(second->written() == 0);
     REQUIRE(plain.size() == 2);
     for (std::size_t p = 0; p < points.size(); ++p) {
         INFO("point " << p);
@@ -166,8 +188,10 @@ TEST_CASE("the diagnosis model gives the same outputs from its simulation cache 
     CHECK(plain[0] != plain[1]);  // the compliance acts on the compression curve
     // a seed the cache does not hold runs; the cached ones are reused beside it
     const std::vector<Eigen::MatrixXd> mixed = lab_model(lab, meas, rows, cov, space, 2, second).run({points[0]}, {9, 11});
-    CHECK(second->appended() == 3);
+    CHECK(second->written() == 3);
+    CHECK(second->runs() == 3);
     CHECK(second->hits() == tasks + 3);
+    const Eigen::MatrixXd direct = lab_model(lab, meas, rows, cov, space, 2).run({points[0]}, {9, 11})[0];
+    CHECK((mixed[0].array() == direct.array()).all());
     CHECK((mixed[0].col(0).array() == plain[0].col(1).array()).all());
-    omp_set_num_threads(1);
 }
