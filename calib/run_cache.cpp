@@ -172,34 +172,14 @@ void RunCache::write_line(const std::string& text) {
                             std::strerror(sync_errno != 0 ? sync_errno : n < 0 ? write_errno : ENOSPC));
 }
 
+std::size_t RunCache::locked(const std::size_t& count) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return count;
+}
+
 std::size_t RunCache::cached() const {
     std::lock_guard<std::mutex> lock(mutex_);
     return cache_.size();
-}
-
-std::size_t RunCache::runs() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return runs_;
-}
-
-std::size_t RunCache::written() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return written_;
-}
-
-std::size_t RunCache::hits() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return hits_;
-}
-
-std::size_t RunCache::skipped() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return skipped_;
-}
-
-std::size_t RunCache::stale() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return stale_;
 }
 
 }  // namespace stalk

@@ -63,12 +63,12 @@ class RunCache {
     void put(int test, std::uint64_t seed, int sub, const std::vector<double>& theta,
              const std::vector<std::pair<std::string, double>>& effects, const std::vector<double>& values);
 
-    std::size_t cached() const;    ///< simulations in the cache (read, imported and put)
-    std::size_t runs() const;      ///< put() calls: simulations run
-    std::size_t written() const;   ///< lines put() appended
-    std::size_t hits() const;      ///< lookups answered from the cache
-    std::size_t stale() const;     ///< lines read with another inputs fingerprint
-    std::size_t skipped() const;   ///< lines read that are not simulations (cut by a crash)
+    std::size_t cached() const;                           ///< simulations in the cache (read, imported and put)
+    std::size_t runs() const { return locked(runs_); }     ///< put() calls: simulations run
+    std::size_t written() const { return locked(written_); }  ///< lines put() appended
+    std::size_t hits() const { return locked(hits_); }     ///< lookups answered from the cache
+    std::size_t stale() const { return locked(stale_); }   ///< lines read with another inputs fingerprint
+    std::size_t skipped() const { return locked(skipped_); }  ///< lines read that are not simulations (cut by a crash)
     const std::filesystem::path& path() const { return file_; }
 
    private:
@@ -78,6 +78,7 @@ class RunCache {
     std::size_t stale_ = 0, skipped_ = 0, runs_ = 0, written_ = 0;
     mutable std::size_t hits_ = 0;
     mutable std::mutex mutex_;
+    std::size_t locked(const std::size_t& count) const;  ///< a counter, read under mutex_
     std::size_t read(const std::filesystem::path& from, bool append);
     void write_line(const std::string& line);  ///< under mutex_
 };
