@@ -217,12 +217,13 @@ int cmd_diagnose(const DiagnoseArgs& a) {
     // An end-to-end run that stops after calibration evaluations (a signal, an error, a blow-up) keeps them
     // beside the folder, merged into what an earlier stop kept there, so that a rerun with --replay does not
     // calibrate again; what the temporary folder held is otherwise removed with it.
-    const fs::path kept = out.target().parent_path() / (out.target().filename().string() + ".calibration_history.jsonl");
+    const auto beside = [&](const std::string& suffix) { return out.target().parent_path() / (out.target().filename().string() + suffix); };
+    const fs::path kept = beside(".calibration_history.jsonl");
     const fs::path history = out.tmp() / "calibration_history.jsonl";
     std::string history_inputs;
     std::size_t replay_stale = 0;
     std::uintmax_t replayed_size = 0;  // of the replayed file, to remove a kept file only if nothing was added since
-    const fs::path runs_beside = out.target().parent_path() / (out.target().filename().string() + ".diagnosis_runs.jsonl");
+    const fs::path runs_beside = beside(".diagnosis_runs.jsonl");
     std::shared_ptr<RunCache> runs;
     try {
         if (a.from.empty()) {  // calibrate first

@@ -1,5 +1,6 @@
 #include "calib/calibration.h"
 
+#include "core/atomic_file.h"
 #include "core/validation.h"
 
 #include <nlopt.hpp>
@@ -11,10 +12,8 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
-#include <fcntl.h>
 #include <fstream>
 #include <sstream>
-#include <unistd.h>
 
 namespace stalk {
 
@@ -398,16 +397,9 @@ EvaluationLog::EvaluationLog(std::filesystem::path file, bool resume, std::strin
     // an unreadable history taken for an empty one would get every evaluation again
     if (!in) throw std::runtime_error("cannot read the evaluation history " + file_.string());
     read(in, [this](const nlohmann::json&, const Evaluation& e) { cache_[theta_key(e.theta)] = e; });
+    in.close();
     // a last line cut by a crash (skipped by read) is ended, so that the next line appended is not glued to it
-    in.clear();
-    in.seekg(0, std::ios::end);
-    if (in.tellg() <= 0) return;
-    in.seekg(-1, std::ios::end);
-    if (in.get() == '\n') return;
-    const int fd = ::open(file_.c_str(), O_WRONLY | O_APPEND);
-    const bool ok = fd >= 0 && ::write(fd, "\n", 1) == 1 && ::fsync(fd) == 0;
-    if (fd >= 0) ::close(fd);
-    if (!ok) throw std::runtime_error("cannot write the evaluation history " + file_.string());
+    end_last_line(file_, "evaluation history");
 }
 
 void EvaluationLog::read(std::istream& in, const std::function<void(const nlohmann::json&, const Evaluation&)>& take) {
@@ -451,12 +443,7 @@ void EvaluationLog::append(const Evaluation& e) {
 }
 
 void EvaluationLog::write_line(const nlohmann::json& j, const Evaluation& e) {
-    const std::string line = j.dump() + "\n";
-    const int fd = ::open(file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    if (fd < 0) throw std::runtime_error("cannot open " + file_.string() + " for appending");
-    const bool ok = ::write(fd, line.data(), line.size()) == static_cast<ssize_t>(line.size()) && ::fsync(fd) == 0;
-    ::close(fd);
-    if (!ok) throw std::runtime_error("cannot write the evaluation history " + file_.string());
+    append_line_synced(file_, j.dump(), "evaluation history");  // a part-written line is cut off again
     cache_[theta_key(e.theta)] = e;
 }
 

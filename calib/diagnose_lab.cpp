@@ -131,7 +131,7 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
             else
                 for (std::size_t i = 0; i < r.size(); ++i) out[t.p](r[i], t.s) = f[i];
         };
-        std::vector<std::size_t> todo;  // the tasks the cache does not answer
+        std::vector<std::size_t> to_run;  // the tasks the cache does not answer
         for (std::size_t k = 0; k < tasks.size(); ++k) {
             const Task& t = tasks[k];
             const std::size_t want = t.test == 0 ? rb.size() : t.test == 1 ? rc.size() : 1;
@@ -139,13 +139,13 @@ DiagnosisModel lab_model(const LabSetup& lab, const MeasuredSet& meas, const Out
                 cache ? cache->lookup(RunCache::key(t.test, seeds[t.s], t.sub, points[t.p].theta, points[t.p].effects), want)
                       : std::nullopt;
             if (hit) store(k, *hit);
-            else todo.push_back(k);
+            else to_run.push_back(k);
         }
         std::atomic<bool> unwritable{false};  // the cache cannot be written: the rest of the batch is not run
 #pragma omp parallel for schedule(dynamic, 1)
-        for (std::ptrdiff_t kk = 0; kk < static_cast<std::ptrdiff_t>(todo.size()); ++kk) {
+        for (std::ptrdiff_t kk = 0; kk < static_cast<std::ptrdiff_t>(to_run.size()); ++kk) {
             if (unwritable.load(std::memory_order_relaxed)) continue;
-            const std::size_t k = todo[static_cast<std::size_t>(kk)];
+            const std::size_t k = to_run[static_cast<std::size_t>(kk)];
             const Task t = tasks[k];
             const LabSetup& L = labs[t.p];
             std::vector<double> f;

@@ -1,16 +1,14 @@
 #include "calib/run_cache.h"
 
+#include "core/atomic_file.h"
+
 #include <nlohmann/json.hpp>
 
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <fcntl.h>
 #include <fstream>
 #include <stdexcept>
-#include <sys/types.h>
-#include <unistd.h>
 
 namespace stalk {
 
@@ -57,14 +55,11 @@ RunCache::RunCache(std::filesystem::path file, std::string inputs) : file_(std::
     std::error_code ec;
     if (!std::filesystem::exists(file_, ec)) return;
     read(file_, false);
-    // a last line cut by a crash (skipped by read) is ended, so that the next line appended is not glued to it
-    std::ifstream in(file_, std::ios::binary);
-    in.seekg(0, std::ios::end);
-    if (!in || in.tellg() <= 0) return;
-    in.seekg(-1, std::ios::end);
-    if (in.get() == '\n') return;
-    std::lock_guard<std::mutex> lock(mutex_);
-    write_line("");
+    try {  // a last line cut by a crash (skipped by read) is ended, so that the next line appended is not glued to it
+        end_last_line(file_, "simulation cache");
+    } catch (const std::runtime_error& e) {
+        throw RunCacheError(e.what());
+    }
 }
 
 std::size_t RunCache::read(const std::filesystem::path& from, bool append) {
@@ -153,23 +148,11 @@ void RunCache::put(int test, std::uint64_t seed, int sub, const std::vector<doub
 }
 
 void RunCache::write_line(const std::string& text) {
-    const std::string line = text + "\n";
-    const int fd = ::open(file_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-    if (fd < 0) throw RunCacheError("cannot open the simulation cache " + file_.string() + " for appending: " + std::strerror(errno));
-    const off_t end = ::lseek(fd, 0, SEEK_END);
-    const ssize_t n = ::write(fd, line.data(), line.size());
-    const int write_errno = errno;
-    bool ok = n == static_cast<ssize_t>(line.size());
-    // a line written in part (a full disk) is cut off again, so that the next append starts a line
-    if (!ok && n > 0 && end >= 0 && ::ftruncate(fd, end) != 0) {
-        // nothing more to do: the error below names the file, and the next open ends the cut line
+    try {
+        append_line_synced(file_, text, "simulation cache");
+    } catch (const std::runtime_error& e) {
+        throw RunCacheError(e.what());  // not a runtime_error: the diagnosis would take it for a failed simulation
     }
-    const int sync_errno = ok && ::fsync(fd) != 0 ? errno : 0;
-    ok = ok && sync_errno == 0;
-    ::close(fd);
-    if (!ok)
-        throw RunCacheError("cannot write the simulation cache " + file_.string() + ": " +
-                            std::strerror(sync_errno != 0 ? sync_errno : n < 0 ? write_errno : ENOSPC));
 }
 
 std::size_t RunCache::locked(const std::size_t& count) const {

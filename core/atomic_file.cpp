@@ -102,4 +102,34 @@ std::string read_file(const std::filesystem::path& file) {
     return ss.str();
 }
 
+void append_line_synced(const std::filesystem::path& file, const std::string& line, const std::string& what) {
+    const std::string text = line + "\n";
+    const int fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd < 0) throw std::runtime_error("cannot write the " + what + " " + file.string() + ": " + errno_text(errno));
+    const off_t end = ::lseek(fd, 0, SEEK_END);
+    const ssize_t n = ::write(fd, text.data(), text.size());
+    int err = n < 0 ? errno : n != static_cast<ssize_t>(text.size()) ? ENOSPC : 0;
+    // a line written in part is cut off again, so that the next append starts a line (if that fails too,
+    // readers skip the cut line and end_last_line ends it)
+    if (n > 0 && err != 0 && end >= 0 && ::ftruncate(fd, end) != 0) err = err != 0 ? err : errno;
+    if (err == 0 && ::fsync(fd) != 0) err = errno;
+    ::close(fd);
+    if (err != 0) throw std::runtime_error("cannot write the " + what + " " + file.string() + ": " + errno_text(err));
+}
+
+void end_last_line(const std::filesystem::path& file, const std::string& what) {
+    std::ifstream in(file, std::ios::binary);
+    if (!in) return;
+    in.seekg(0, std::ios::end);
+    if (!in || in.tellg() <= 0) return;
+    in.seekg(-1, std::ios::end);
+    if (in.get() == '\n') return;
+    in.close();
+    const int fd = ::open(file.c_str(), O_WRONLY | O_APPEND | O_CLOEXEC);
+    const bool ok = fd >= 0 && ::write(fd, "\n", 1) == 1 && ::fsync(fd) == 0;
+    const int err = ok ? 0 : errno;
+    if (fd >= 0) ::close(fd);
+    if (!ok) throw std::runtime_error("cannot write the " + what + " " + file.string() + ": " + errno_text(err));
+}
+
 }  // namespace stalk

@@ -19,6 +19,16 @@ namespace stalk {
 void write_file_atomically(const std::filesystem::path& target,
                            const std::function<void(std::ostream&)>& writer);
 
+/// Append-only JSON-lines files (histories, caches) that a crash can cut: `line` (without its newline)
+/// plus a newline appended to `file` (created if missing) and fsynced. A line written only in part (a
+/// full disk) is cut off again, so that the file keeps ending after a whole line. Throws
+/// std::runtime_error "cannot write the <what> <file>: <cause>" on failure.
+void append_line_synced(const std::filesystem::path& file, const std::string& line, const std::string& what);
+/// Ends `file` with a newline if its last line lacks one (a line a crash cut, which readers skip), so
+/// that the next appended line is not glued to it. A missing or empty file is left alone. Throws like
+/// append_line_synced.
+void end_last_line(const std::filesystem::path& file, const std::string& what);
+
 /// Whole file content as a string. Throws std::runtime_error naming the path on error.
 std::string read_file(const std::filesystem::path& file);
 
